@@ -1,0 +1,160 @@
+"""Typed configuration of the aircraft-vs-adversary game (SPEC 5-7); mirrors ``conf/env/``."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from cz150_marl.disturbances import DisturbanceConfig
+from cz150_marl.paths import GAMMA_REF, K_REF
+from cz150_marl.uncertainty import MODES
+
+__all__ = ["RewardConfig", "TerminationConfig", "InitialOffsetConfig", "EnvConfig",
+           "env_config_from_dict"]
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward coefficients of paper III-D (defaults exactly as printed).
+
+    Attributes:
+        k1_rates, k2_rates: weight and decay of the p, q, r error terms (1/(rad/s)).
+        k1_attitude, k2_attitude: phi, theta, psi terms (1/rad).
+        k1_position, k2_position: along-, cross-track and vertical terms (1/m).
+        k3: weight of the log control-margin barrier. k4: weight of the command-rate penalty
+            (on commands normalised per channel by the half-width of the limit box).
+        margin_eps: the 1e-6 inside log(m + eps).
+    """
+
+    k1_rates: float = 0.1
+    k2_rates: float = 1.0
+    k1_attitude: float = 0.2
+    k2_attitude: float = 5.0
+    k1_position: float = 0.5
+    k2_position: float = 0.37
+    k3: float = 0.05
+    k4: float = 0.2
+    margin_eps: float = 1e-6
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    """SPEC 7 termination limits (terminated, not truncated)."""
+
+    max_path_error: float = 50.0  # m
+    min_airspeed: float = 8.0  # m/s
+    max_airspeed: float = 40.0  # m/s
+    max_roll_deg: float = 85.0  # deg (config boundary)
+    max_pitch_deg: float = 60.0  # deg
+
+
+@dataclass(frozen=True)
+class InitialOffsetConfig:
+    """Standard deviations of the random offset added to the first-segment trim at reset.
+
+    Position offsets are drawn in NED, velocity offsets on u, v, w, attitude on phi, theta, psi,
+    rates on p, q, r. All zero gives the exact trim.
+    """
+
+    position: float = 1.0  # m
+    velocity: float = 0.5  # m/s
+    attitude: float = 0.02  # rad
+    rates: float = 0.02  # rad/s
+
+    @classmethod
+    def zero(cls) -> InitialOffsetConfig:
+        return cls(0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of the game (everything except the aircraft parameters).
+
+    Attributes:
+        uncertainty: "adversarial" (agents aircraft + adversary), "stochastic" or "none"
+            (aircraft only).
+        dt: integration and control step [s]. airspeed: trim airspeed V_r,nom [m/s].
+        kappas, gammas: the turn grid K_ref x Gamma_ref of the patterns.
+        action_half_range: aircraft action a in [-1, 1]^4 maps to delta_cmd - delta_cmd_ref =
+            a * half_range per channel [rad, rad, rad, rev/s].
+        path_ds, window_back, window_ahead: path table spacing and virtual-vehicle search
+            window [m] (SPEC 4).
+        disturbances, reward, termination, initial_offset: nested configs.
+        dtype: "float32" or "float64" for the simulation tensors.
+    """
+
+    uncertainty: str = "adversarial"
+    dt: float = 0.04
+    airspeed: float = 21.0
+    kappas: tuple[float, ...] = K_REF
+    gammas: tuple[float, ...] = GAMMA_REF
+    action_half_range: tuple[float, float, float, float] = (0.4, 0.4, 0.4, 60.0)
+    path_ds: float = 0.5
+    window_back: float = 3.0
+    window_ahead: float = 15.0
+    disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    initial_offset: InitialOffsetConfig = field(default_factory=InitialOffsetConfig)
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        if self.uncertainty not in MODES:
+            raise ValueError(f"env.uncertainty must be one of {MODES}, got {self.uncertainty!r}")
+        if not (self.dt > 0 and math.isfinite(self.dt)):
+            raise ValueError(f"env.dt must be positive, got {self.dt}")
+        if self.airspeed <= 0:
+            raise ValueError(f"env.airspeed must be positive, got {self.airspeed}")
+        if not self.kappas or not self.gammas or any(k == 0 for k in self.kappas):
+            raise ValueError("env.kappas must be non-empty and non-zero, env.gammas non-empty")
+        if len(self.action_half_range) != 4 or any(h <= 0 for h in self.action_half_range):
+            raise ValueError("env.action_half_range needs 4 positive values")
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"env.dtype must be 'float32' or 'float64', got {self.dtype!r}")
+
+    @property
+    def agents(self) -> tuple[str, ...]:
+        return ("aircraft", "adversary") if self.uncertainty == "adversarial" else ("aircraft",)
+
+    def replace(self, **changes: Any) -> EnvConfig:
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def quiet(cls, **changes: Any) -> EnvConfig:
+        """No disturbances, no uncertainty, no initial offset (for checks and tests)."""
+        base = dict(uncertainty="none", disturbances=DisturbanceConfig.quiet(),
+                    initial_offset=InitialOffsetConfig.zero())
+        base.update(changes)
+        return cls(**base)
+
+
+_NESTED = {
+    "disturbances": DisturbanceConfig,
+    "reward": RewardConfig,
+    "termination": TerminationConfig,
+    "initial_offset": InitialOffsetConfig,
+}
+
+
+def _tuples(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in d.items()}
+
+
+def env_config_from_dict(data: dict[str, Any]) -> EnvConfig:
+    """Build an :class:`EnvConfig` from a plain dict, rejecting unknown keys by name."""
+    data = dict(data)
+    known = {f.name for f in dataclasses.fields(EnvConfig)}
+    unknown = set(data) - known
+    if unknown:
+        raise ValueError(f"unknown env config key(s): {sorted(unknown)}")
+    for name, cls in _NESTED.items():
+        if name in data and not dataclasses.is_dataclass(data[name]):
+            sub = dict(data[name])
+            sub_known = {f.name for f in dataclasses.fields(cls)}
+            bad = set(sub) - sub_known
+            if bad:
+                raise ValueError(f"unknown env.{name} config key(s): {sorted(bad)}")
+            data[name] = cls(**_tuples(sub))
+    return EnvConfig(**_tuples(data))

@@ -1,0 +1,378 @@
+"""Batched core of the aircraft-vs-adversary game: pure reset / observe / step over a batch.
+
+Both environment adapters (PettingZoo, TorchRL) are thin layers over :class:`GameCore`. The
+game state is a plain ``dict[str, Tensor]`` with leading batch dimension B (no hidden state):
+
+==============  ===========  ===================================================================
+key             shape        meaning
+==============  ===========  ===================================================================
+x               (B, 16)      aircraft state (SPEC 1 order)
+turb            (B, 5)       Dryden forming-filter state
+wind            (B, 3)       steady wind, NED [m/s]
+delta_c         (B, 6)       current Delta_C (X, Y, Z, L, M, N)
+cmd_prev        (B, 4)       previous aircraft command delta_cmd_{k-1} [rad, rad, rad, rev/s]
+cmd_queue       (B, D+1, 4)  last D+1 commands, newest first (input delay)
+delay           (B,)         input delay of this episode [steps]
+pattern         (B,)         pattern index into the path bank
+s               (B,)         virtual-vehicle arc length [m]
+t               (B,)         step counter within the episode
+key             (B,)         per-(seed, episode) random key (:mod:`cz150_marl.rng`)
+seed, episode   (B,)         env seed and episode counter (for the next reset)
+==============  ===========  ===================================================================
+
+Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
+is queued, the delayed command is applied; Delta_C_k = clip(Delta_C_{k-1} + rate(b_k)); the state
+is integrated by RK4 with wind + gust_k + Delta_C_k held; the Dryden filter advances; the virtual
+vehicle moves to s_{k+1}; reward r_k uses the true errors at k+1 and delta_cmd_k.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from cz150_marl import rng
+from cz150_marl.aircraft import AircraftParams
+from cz150_marl.disturbances import DrydenModel, sample_wind
+from cz150_marl.envs.config import EnvConfig
+from cz150_marl.paths import PathBank, default_patterns
+from cz150_marl.physics import command_limits, loads, relative_velocity, rk4_step
+from cz150_marl.physics import state as S
+from cz150_marl.uncertainty import UncertaintyProcess
+
+__all__ = [
+    "GameCore",
+    "TRACKING_NAMES",
+    "TRACKING_SCALE",
+    "AIRCRAFT_OBS_NAMES",
+    "ADVERSARY_OBS_NAMES",
+    "REWARD_TERMS",
+]
+
+#: Tracking error y_meas - y_ref (13): rates, airspeed, attitude, path-frame position, f_b.
+TRACKING_NAMES = (
+    "p", "q", "r", "V_r", "phi", "theta", "psi", "along", "cross", "down", "f_x", "f_y", "f_z",
+)
+#: Scale each tracking-error component is divided by before clipping to [-1, 1].
+TRACKING_SCALE = (1.0, 1.0, 1.0, 10.0, 0.5, 0.5, math.pi, 50.0, 50.0, 50.0, 10.0, 10.0, 10.0)
+TRACKING_UNITS = ("rad/s",) * 3 + ("m/s",) + ("rad",) * 3 + ("m",) * 3 + ("m/s^2",) * 3
+_CH = ("dE", "dA", "dR", "dT")
+AIRCRAFT_OBS_NAMES = (
+    tuple(f"err_{n}" for n in TRACKING_NAMES)
+    + tuple(f"{c}_cmd_ref" for c in _CH)
+    + tuple(f"{c}_cmd_prev" for c in _CH)
+    + tuple(f"margin_{c}" for c in _CH)
+    + ("kappa", "gamma")
+)
+ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + (
+    "dCX", "dCY", "dCZ", "dCL", "dCM", "dCN",
+)
+#: Named reward terms (summed into the aircraft reward; the adversary gets the negative).
+REWARD_TERMS = ("tracking_rates", "tracking_attitude", "tracking_position", "margin", "rate")
+KAPPA_SCALE = 0.02
+GAMMA_SCALE = 0.21
+
+
+def _wrap(angle: torch.Tensor) -> torch.Tensor:
+    """Wrap to [-pi, pi)."""
+    return torch.remainder(angle + math.pi, 2.0 * math.pi) - math.pi
+
+
+class GameCore:
+    """Constants of the game plus its pure batched functions.
+
+    Args:
+        config: game settings. aircraft: aircraft parameters (default CZ-150).
+        device: torch device of every tensor.
+        compile: wrap :meth:`step` in ``torch.compile`` (10-20 s to compile on first use;
+            5-20x faster after).
+    """
+
+    def __init__(self, config: EnvConfig | None = None, aircraft: AircraftParams | None = None,
+                 device: torch.device | str = "cpu", compile: bool = False) -> None:
+        self.cfg = cfg = config or EnvConfig()
+        self.params = aircraft or AircraftParams()
+        self.device = torch.device(device)
+        self.dtype = dt = getattr(torch, cfg.dtype)
+        self.bank = PathBank(
+            default_patterns(cfg.kappas, cfg.gammas), cfg.airspeed, self.params, cfg.path_ds,
+            cfg.window_back, cfg.window_ahead, dt, self.device,
+        )
+        self.n_patterns = len(self.bank)
+        self.n_steps = self.bank.n_steps(cfg.dt)
+        dcfg = cfg.disturbances
+        self.dryden = DrydenModel(dcfg.w20, dcfg.turbulence_height, dcfg.turbulence_airspeed,
+                                  cfg.dt)
+        self._dry = self.dryden.tensors(dt, self.device)
+        self.process = UncertaintyProcess(self.params.uncertainty, cfg.uncertainty, dt,
+                                          self.device)
+        self.cmd_min, self.cmd_max = command_limits(self.params, dt, self.device)
+        self.cmd_mid = 0.5 * (self.cmd_min + self.cmd_max)
+        self.cmd_half = 0.5 * (self.cmd_max - self.cmd_min)
+        self.action_half = torch.tensor(cfg.action_half_range, dtype=dt, device=self.device)
+        std = dcfg.sensor_std if dcfg.sensor_noise else (0.0,) * 13
+        self.sensor_std = torch.tensor(std, dtype=dt, device=self.device)
+        self.track_scale = torch.tensor(TRACKING_SCALE, dtype=dt, device=self.device)
+        rc = cfg.reward
+        self.k1 = torch.tensor([rc.k1_rates] * 3 + [rc.k1_attitude] * 3 + [rc.k1_position] * 3,
+                               dtype=dt, device=self.device)
+        self.k2 = torch.tensor([rc.k2_rates] * 3 + [rc.k2_attitude] * 3 + [rc.k2_position] * 3,
+                               dtype=dt, device=self.device)
+        tc = cfg.termination
+        self._max_roll = math.radians(tc.max_roll_deg)
+        self._max_pitch = math.radians(tc.max_pitch_deg)
+        self.max_delay = dcfg.max_delay
+        self.agents = cfg.agents
+        self.obs_dim = {"aircraft": 27, "adversary": 19}
+        self.act_dim = {"aircraft": 4, "adversary": 6}
+        self.step = torch.compile(self._step, dynamic=False) if compile else self._step
+
+    # ------------------------------------------------------------------ reset
+    def initial_state(
+        self,
+        seed: torch.Tensor,
+        episode: torch.Tensor,
+        pattern: torch.Tensor | None = None,
+        wind: torch.Tensor | None = None,
+        delay: torch.Tensor | None = None,
+    ) -> dict[str, torch.Tensor]:
+        """Fresh episode states (SPEC 7 reset) for a batch.
+
+        Args:
+            seed: (B,) long env seeds. episode: (B,) long episode counters (draws differ per
+                episode). pattern, wind, delay: optional overrides, (B,) long, (B, 3) NED
+                [m/s] and (B,) long; drawn from the seeded streams when None.
+
+        Returns:
+            The state dict (module docstring) at t = 0 with the virtual vehicle projected.
+        """
+        dev, dt = self.device, self.dtype
+        seed = seed.to(dev, torch.long)
+        episode = episode.to(dev, torch.long)
+        b = seed.shape[0]
+        key = rng.episode_key(seed, episode)
+        minus1 = torch.full_like(key, -1)
+        u = rng.uniform(key, minus1, rng.CH_RESET + 2, 2, dt)
+        if pattern is None:
+            pattern = (u[:, 0] * self.n_patterns).long().clamp(max=self.n_patterns - 1)
+        pattern = pattern.to(dev, torch.long)
+        if delay is None:
+            delay = (u[:, 1] * (self.max_delay + 1)).long().clamp(max=self.max_delay)
+        delay = delay.to(dev, torch.long)
+        if wind is None:
+            wind = sample_wind(key, self.cfg.disturbances, dt)
+        wind = wind.to(dev, dt)
+        ref = self.bank.lookup(pattern, torch.zeros(b, dtype=dt, device=dev))
+        x = ref.state.clone()
+        x[:, S.POS] = ref.position
+        x[:, 8] = ref.psi
+        n = rng.normal(key, minus1, rng.CH_RESET + 8, 12, dt)
+        oc = self.cfg.initial_offset
+        x[:, S.POS] += oc.position * n[:, 0:3]
+        x[:, S.VEL] += oc.velocity * n[:, 3:6]
+        x[:, S.EULER] += oc.attitude * n[:, 6:9]
+        x[:, S.RATES] += oc.rates * n[:, 9:12]
+        if self.cfg.disturbances.turbulence:
+            turb = self.dryden.initial_state(rng.normal(key, minus1, rng.CH_RESET + 40, 5, dt))
+        else:
+            turb = torch.zeros(b, 5, dtype=dt, device=dev)
+        cmd = ref.delta_cmd.clone()
+        s0 = self.bank.project(pattern, torch.zeros(b, dtype=dt, device=dev), x[:, S.POS])
+        return {
+            "x": x,
+            "turb": turb,
+            "wind": wind,
+            "delta_c": torch.zeros(b, 6, dtype=dt, device=dev),
+            "cmd_prev": cmd,
+            "cmd_queue": cmd.unsqueeze(1).repeat(1, self.max_delay + 1, 1),
+            "delay": delay,
+            "pattern": pattern,
+            "s": s0,
+            "t": torch.zeros(b, dtype=torch.long, device=dev),
+            "key": key,
+            "seed": seed,
+            "episode": episode,
+        }
+
+    @staticmethod
+    def merge(old: dict[str, torch.Tensor], new: dict[str, torch.Tensor], mask: torch.Tensor
+              ) -> dict[str, torch.Tensor]:
+        """Per-env select: ``new`` where mask (B,) is true, else ``old``."""
+        out = {}
+        for k, v in old.items():
+            m = mask.reshape(-1, *([1] * (v.dim() - 1)))
+            out[k] = torch.where(m, new[k], v)
+        return out
+
+    # ------------------------------------------------------------ observation
+    def gust(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Body-axis gust velocity (B, 3) [m/s] of the Dryden state."""
+        return state["turb"] @ self._dry["CT"]
+
+    def _errors(self, state: dict[str, torch.Tensor], noisy: bool
+                ) -> tuple[torch.Tensor, torch.Tensor, dict]:
+        """Tracking error y - y_ref (B, 13) (measured if noisy, else true) and the reference."""
+        x = state["x"]
+        ref = self.bank.lookup(state["pattern"], state["s"])
+        gust = self.gust(state)
+        force, _, airspeed = loads(x, self.params, state["wind"], gust, state["delta_c"])
+        y = torch.cat(
+            (x[:, S.RATES], airspeed.unsqueeze(-1), x[:, S.EULER], x[:, S.POS],
+             force / self.params.mass),
+            dim=-1,
+        )
+        if noisy:
+            y = y + self.sensor_std * rng.normal(state["key"], state["t"], rng.CH_SENSOR, 13,
+                                                 self.dtype)
+        e_pos = self.bank.path_frame_error(y[:, 7:10], ref)
+        err = torch.cat(
+            (
+                y[:, 0:3] - ref.state[:, S.RATES],
+                (y[:, 3] - self.cfg.airspeed).unsqueeze(-1),
+                y[:, 4:6] - ref.state[:, 6:8],
+                _wrap(y[:, 6] - ref.psi).unsqueeze(-1),
+                e_pos,
+                y[:, 10:13] - ref.f_b,
+            ),
+            dim=-1,
+        )
+        return err, airspeed, ref
+
+    def margin(self, cmd: torch.Tensor, cmd_ref: torch.Tensor) -> torch.Tensor:
+        """Control margin m (B, 4) in [0, 1]: 1 at cmd = cmd_ref, 0 at a limit (paper III-C)."""
+        up = ((self.cmd_max - cmd) / (self.cmd_max - cmd_ref)).clamp(min=0.0)
+        down = ((cmd - self.cmd_min) / (cmd_ref - self.cmd_min)).clamp(min=0.0)
+        return torch.minimum(up, down).clamp(max=1.0)
+
+    def observe(self, state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Normalised observations of both agents and the true path error.
+
+        Returns:
+            dict with ``aircraft`` (B, 27) and ``adversary`` (B, 19) observations in [-1, 1]
+            (layouts ``AIRCRAFT_OBS_NAMES`` / ``ADVERSARY_OBS_NAMES``), ``path_error`` (B,)
+            [m] (true), ``airspeed`` (B,) [m/s] (true).
+        """
+        err, _, ref = self._errors(state, noisy=True)
+        e = (err / self.track_scale).clamp(-1.0, 1.0)
+        cmd_prev = state["cmd_prev"]
+        margin = self.margin(cmd_prev, ref.delta_cmd)
+        obs_air = torch.cat(
+            (
+                e,
+                (ref.delta_cmd - self.cmd_mid) / self.cmd_half,
+                (cmd_prev - self.cmd_mid) / self.cmd_half,
+                margin,
+                (ref.kappa / KAPPA_SCALE).unsqueeze(-1),
+                (ref.gamma / GAMMA_SCALE).unsqueeze(-1),
+            ),
+            dim=-1,
+        )
+        obs_adv = torch.cat((e, self.process.normalise(state["delta_c"])), dim=-1)
+        true_pos_err = state["x"][:, S.POS] - ref.position
+        return {
+            "aircraft": torch.nan_to_num(obs_air, 0.0).clamp(-1.0, 1.0),
+            "adversary": torch.nan_to_num(obs_adv, 0.0).clamp(-1.0, 1.0),
+            "path_error": true_pos_err.norm(dim=-1),
+        }
+
+    def zero_info(self, b: int) -> dict[str, torch.Tensor]:
+        """The step-info entries with neutral values (what reset reports)."""
+        z = torch.zeros(b, dtype=self.dtype, device=self.device)
+        info = {f"reward_{n}": z for n in REWARD_TERMS}
+        info["delta_c"] = torch.zeros(b, 6, dtype=self.dtype, device=self.device)
+        info["cmd"] = torch.zeros(b, 4, dtype=self.dtype, device=self.device)
+        info["saturated"] = torch.zeros(b, 4, dtype=torch.bool, device=self.device)
+        return info
+
+    # ------------------------------------------------------------------- step
+    def command(self, state: dict[str, torch.Tensor], action: torch.Tensor) -> torch.Tensor:
+        """delta_cmd_k (B, 4) = clip(delta_cmd_ref(s_k) + clip(a, -1, 1) * half_range)."""
+        ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
+        cmd = ref_cmd + action.clamp(-1.0, 1.0) * self.action_half
+        return torch.minimum(torch.maximum(cmd, self.cmd_min), self.cmd_max)
+
+    def _step(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
+              adversary_action: torch.Tensor | None = None
+              ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """Advance every env one step.
+
+        Args:
+            state: the state dict at step k.
+            aircraft_action: (B, 4) in [-1, 1] (clipped).
+            adversary_action: (B, 6) in [-1, 1] (clipped); used in ``adversarial`` mode only.
+
+        Returns:
+            (state at k+1, out) with ``out``: ``aircraft`` / ``adversary`` observations,
+            ``reward`` (B,) aircraft reward (adversary: its negative), ``terminated``,
+            ``truncated`` (B,) bool, ``path_error`` (B,) [m], ``reward_<term>`` (B,) for each
+            of ``REWARD_TERMS``, ``delta_c`` (B, 6), ``cmd`` (B, 4), ``saturated`` (B, 4).
+        """
+        dt = self.cfg.dt
+        x = state["x"]
+        ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
+        cmd = self.command(state, aircraft_action)
+        queue = torch.cat((cmd.unsqueeze(1), state["cmd_queue"][:, :-1]), dim=1)
+        applied = queue.gather(1, state["delay"].view(-1, 1, 1).expand(-1, 1, 4)).squeeze(1)
+        mode = self.cfg.uncertainty
+        if mode == "adversarial":
+            b_act = adversary_action
+        elif mode == "stochastic":
+            b_act = 2.0 * rng.uniform(state["key"], state["t"], rng.CH_STOCHASTIC, 6,
+                                      self.dtype) - 1.0
+        else:
+            b_act = torch.zeros_like(state["delta_c"])
+        delta_c = self.process.step(state["delta_c"], b_act)
+        gust = self.gust(state)
+        x_next = rk4_step(x, applied, self.params, dt, state["wind"], gust, delta_c,
+                          (self.cmd_min, self.cmd_max))
+        noise = rng.normal(state["key"], state["t"], rng.CH_DRYDEN, 5, self.dtype)
+        turb = state["turb"] @ self._dry["AdT"] + noise @ self._dry["LdT"]
+        if not self.cfg.disturbances.turbulence:
+            turb = torch.zeros_like(turb)
+        t_next = state["t"] + 1
+        s_next = self.bank.project(state["pattern"], state["s"], x_next[:, S.POS])
+        new = dict(state)
+        new.update(x=x_next, turb=turb, delta_c=delta_c, cmd_prev=cmd, cmd_queue=queue,
+                   s=s_next, t=t_next)
+        # ---- reward on the true errors at k+1 and the command of step k
+        err, airspeed, _ = self._errors(new, noisy=False)
+        track = self.k1 * torch.exp(-self.k2 * err[:, :10][:, [0, 1, 2, 4, 5, 6, 7, 8, 9]].abs())
+        rc = self.cfg.reward
+        m = self.margin(cmd, ref_cmd)
+        terms = {
+            "tracking_rates": track[:, 0:3].sum(-1),
+            "tracking_attitude": track[:, 3:6].sum(-1),
+            "tracking_position": track[:, 6:9].sum(-1),
+            "margin": rc.k3 * torch.log(m + rc.margin_eps).sum(-1),
+            "rate": -rc.k4 * (((cmd - state["cmd_prev"]) / self.cmd_half) ** 2).sum(-1),
+        }
+        terms = {k: torch.nan_to_num(v, 0.0, 0.0, 0.0) for k, v in terms.items()}
+        reward = sum(terms.values())
+        # ---- termination (SPEC 7) and truncation
+        obs = self.observe(new)
+        tc = self.cfg.termination
+        euler = x_next[:, S.EULER]
+        finite = torch.isfinite(x_next).all(-1) & torch.isfinite(obs["path_error"])
+        terminated = (
+            ~finite
+            | (obs["path_error"] > tc.max_path_error)
+            | (airspeed < tc.min_airspeed)
+            | (airspeed > tc.max_airspeed)
+            | (euler[:, 0].abs() > self._max_roll)
+            | (euler[:, 1].abs() > self._max_pitch)
+        )
+        truncated = (t_next >= self.n_steps[state["pattern"]]) & ~terminated
+        out = {
+            "aircraft": obs["aircraft"],
+            "adversary": obs["adversary"],
+            "path_error": torch.nan_to_num(obs["path_error"], 1e6, 1e6, 1e6),
+            "reward": reward,
+            "terminated": terminated,
+            "truncated": truncated,
+            "delta_c": delta_c,
+            "cmd": cmd,
+            "saturated": (cmd <= self.cmd_min) | (cmd >= self.cmd_max),
+        }
+        out.update({f"reward_{k}": v for k, v in terms.items()})
+        return new, out

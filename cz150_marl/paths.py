@@ -1,0 +1,409 @@
+"""Reference paths (paper III-B, SPEC 3) and the virtual vehicle on them (SPEC 4).
+
+A pattern (kappa, gamma) is the figure-eight
+
+    S1 straight and level, length 2/|kappa|
+    T1 turn (kappa, gamma) through 270 deg of heading
+    S2 straight and level, length 2/|kappa|
+    T2 turn (-kappa, -gamma) through 270 deg of heading
+
+whose straight legs cross and whose second turn undoes the first one's height change. Each
+segment's reference (x, y, z, psi) comes from integrating that segment's trim from the end of the
+previous segment. The trim kinematics are p_dot = Rz(psi) w_c with a constant w_c = R_y(theta)
+R_x(phi) v_trim and psi_dot constant, so the integration is done in closed form (exact). Every
+other reference quantity (airspeed, attitude, rates, actuator states, delta_cmd_ref, f_b) is the
+segment's trim value. Arc length s is measured along the 3D path; s = V_r t in still air.
+
+:class:`ReferencePath` (numpy, float64) describes one pattern for users and tests;
+:class:`PathBank` stacks several patterns into torch tensors for the batched lookup and the
+virtual-vehicle projection used by the environments.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from cz150_marl.aircraft import AircraftParams
+from cz150_marl.trim import Trim, trim
+
+__all__ = [
+    "K_REF",
+    "GAMMA_REF",
+    "K_CON",
+    "GAMMA_CON",
+    "Segment",
+    "ReferencePath",
+    "reference_path",
+    "default_patterns",
+    "PathBank",
+    "PathLookup",
+]
+
+K_REF = (-0.02, -0.012, 0.012, 0.02)
+GAMMA_REF = (-0.21, -0.11, 0.0, 0.11, 0.21)
+K_CON = (-0.02, -0.012, 0.0, 0.012, 0.02)
+GAMMA_CON = (-0.21, -0.11, 0.0, 0.11, 0.21)
+
+# Sample columns of the dense path table.
+_X, _Y, _Z, _PSI, _CHI, _TX, _TY, _TZ = range(8)
+_NCOL = 8
+
+
+def default_patterns(
+    kappas: Sequence[float] = K_REF, gammas: Sequence[float] = GAMMA_REF
+) -> list[tuple[float, float]]:
+    """The paper's 20 patterns K_ref x Gamma_ref, kappa-major order."""
+    return [(float(k), float(g)) for k in kappas for g in gammas]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One segment of a pattern.
+
+    Attributes:
+        name: "S1", "T1", "S2" or "T2".
+        trim: the segment's trim.
+        s_start, s_end: arc-length interval [m].
+        p_start: (3,) NED position at the start [m]. psi_start: heading at the start [rad].
+    """
+
+    name: str
+    trim: Trim
+    s_start: float
+    s_end: float
+    p_start: np.ndarray
+    psi_start: float
+
+    @property
+    def length(self) -> float:
+        return self.s_end - self.s_start
+
+    @property
+    def kappa(self) -> float:
+        return self.trim.kappa
+
+    @property
+    def gamma(self) -> float:
+        return self.trim.gamma
+
+
+def _segment_kinematics(seg: Segment, tau: np.ndarray) -> np.ndarray:
+    """Closed-form trim kinematics: (len(tau), 8) samples at times tau [s] since segment start."""
+    w = seg.trim.velocity_ned
+    rate = seg.trim.psi_dot
+    psi = seg.psi_start + rate * tau
+    out = np.empty((tau.size, _NCOL))
+    c0, s0 = math.cos(seg.psi_start), math.sin(seg.psi_start)
+    if abs(rate) < 1e-12:
+        ix = tau * c0
+        iy = tau * s0
+        m00, m01, m10, m11 = ix, -iy, iy, ix
+    else:
+        c1, s1 = np.cos(psi), np.sin(psi)
+        m00 = (s1 - s0) / rate
+        m01 = (c1 - c0) / rate
+        m10 = (c0 - c1) / rate
+        m11 = (s1 - s0) / rate
+    out[:, _X] = seg.p_start[0] + m00 * w[0] + m01 * w[1]
+    out[:, _Y] = seg.p_start[1] + m10 * w[0] + m11 * w[1]
+    out[:, _Z] = seg.p_start[2] + tau * w[2]
+    out[:, _PSI] = psi
+    out[:, _CHI] = psi + math.atan2(w[1], w[0])
+    speed = float(np.linalg.norm(w))
+    cp, sp = np.cos(psi), np.sin(psi)
+    out[:, _TX] = (cp * w[0] - sp * w[1]) / speed
+    out[:, _TY] = (sp * w[0] + cp * w[1]) / speed
+    out[:, _TZ] = w[2] / speed
+    return out
+
+
+class ReferencePath:
+    """The reference path of one pattern (kappa, gamma), see the module docstring.
+
+    Attributes:
+        kappa, gamma: the pattern's turn trim.
+        airspeed: V_r of all trims [m/s].
+        segments: the four :class:`Segment` in flight order.
+        length: total 3D arc length [m]. duration: nominal time length / V_r [s].
+    """
+
+    def __init__(
+        self,
+        kappa: float,
+        gamma: float,
+        airspeed: float = 21.0,
+        params: AircraftParams | None = None,
+        turn_angle: float = 1.5 * math.pi,
+        straight_factor: float = 2.0,
+    ) -> None:
+        if not (math.isfinite(kappa) and math.isfinite(gamma)):
+            raise ValueError(f"kappa and gamma must be finite, got ({kappa}, {gamma})")
+        if kappa == 0.0:
+            raise ValueError("a pattern needs a turn: kappa must be non-zero")
+        self.kappa, self.gamma, self.airspeed = float(kappa), float(gamma), float(airspeed)
+        level = trim(0.0, 0.0, airspeed, params)
+        turns = (trim(kappa, gamma, airspeed, params), trim(-kappa, -gamma, airspeed, params))
+        straight = straight_factor / abs(kappa)
+        plan = [
+            ("S1", level, straight),
+            ("T1", turns[0], airspeed * turn_angle / abs(turns[0].psi_dot)),
+            ("S2", level, straight),
+            ("T2", turns[1], airspeed * turn_angle / abs(turns[1].psi_dot)),
+        ]
+        segments: list[Segment] = []
+        s, p, psi = 0.0, np.zeros(3), 0.0
+        for name, tr, length in plan:
+            seg = Segment(name, tr, s, s + length, p.copy(), psi)
+            end = _segment_kinematics(seg, np.array([length / airspeed]))[0]
+            segments.append(seg)
+            s, p, psi = s + length, end[_X:_Z + 1].copy(), float(end[_PSI])
+        self.segments = tuple(segments)
+        self.length = s
+        self.duration = s / airspeed
+        self._end = p
+
+    def n_steps(self, dt: float = 0.04) -> int:
+        """Episode length in steps: the nominal time to fly the pattern, rounded (SPEC 3)."""
+        return int(round(self.duration / dt))
+
+    def segment_index(self, s: np.ndarray | float) -> np.ndarray:
+        """Index (0-3) of the segment containing arc length s (clamped to the path)."""
+        starts = np.array([seg.s_start for seg in self.segments[1:]])
+        return np.searchsorted(starts, np.asarray(s), side="right")
+
+    def sample(self, s: np.ndarray | float) -> dict[str, np.ndarray]:
+        """Reference quantities at arc lengths s [m] (clamped to [0, length]).
+
+        Returns:
+            dict of arrays with leading shape ``np.shape(s)``: ``position`` (..., 3) NED [m],
+            ``psi`` heading [rad] (unwrapped), ``course`` horizontal course [rad], ``tangent``
+            (..., 3) unit tangent in NED, ``segment`` index, ``state`` (..., 16) with the
+            reference position and heading filled in, ``delta_cmd`` (..., 4), ``kappa``,
+            ``gamma``.
+        """
+        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length)
+        flat = s.reshape(-1)
+        idx = self.segment_index(flat)
+        rows = np.empty((flat.size, _NCOL))
+        for i, seg in enumerate(self.segments):
+            mask = idx == i
+            if mask.any():
+                rows[mask] = _segment_kinematics(seg, (flat[mask] - seg.s_start) / self.airspeed)
+        states = np.stack([self.segments[i].trim.state for i in idx]).copy()
+        states[:, 0:3] = rows[:, _X:_Z + 1]
+        states[:, 8] = rows[:, _PSI]
+        shape = s.shape
+        return {
+            "position": rows[:, _X:_Z + 1].reshape(*shape, 3),
+            "psi": rows[:, _PSI].reshape(shape),
+            "course": rows[:, _CHI].reshape(shape),
+            "tangent": rows[:, _TX:_TZ + 1].reshape(*shape, 3),
+            "segment": idx.reshape(shape),
+            "state": states.reshape(*shape, 16),
+            "delta_cmd": np.stack([self.segments[i].trim.delta_cmd for i in idx]).reshape(
+                *shape, 4
+            ),
+            "kappa": np.array([self.segments[i].kappa for i in idx]).reshape(shape),
+            "gamma": np.array([self.segments[i].gamma for i in idx]).reshape(shape),
+        }
+
+    def closure_error(self) -> np.ndarray:
+        """End position minus start position (3,) [m]."""
+        return self._end.copy()
+
+    def segment_table(self) -> list[dict[str, float | str]]:
+        """One row per segment: name, kappa, gamma, s_start, s_end, length, duration, psi_dot."""
+        return [
+            {
+                "name": seg.name,
+                "kappa": seg.kappa,
+                "gamma": seg.gamma,
+                "s_start": seg.s_start,
+                "s_end": seg.s_end,
+                "length": seg.length,
+                "duration": seg.length / self.airspeed,
+                "psi_dot": seg.trim.psi_dot,
+            }
+            for seg in self.segments
+        ]
+
+    def dense(self, ds: float) -> np.ndarray:
+        """(ceil(length / ds) + 1, 8) samples every ds metres: x y z psi course tx ty tz."""
+        n = int(math.ceil(self.length / ds)) + 1
+        s = np.minimum(np.arange(n) * ds, self.length)
+        idx = self.segment_index(s)
+        rows = np.empty((n, _NCOL))
+        for i, seg in enumerate(self.segments):
+            mask = idx == i
+            rows[mask] = _segment_kinematics(seg, (s[mask] - seg.s_start) / self.airspeed)
+        return rows
+
+
+def reference_path(
+    kappa: float, gamma: float, airspeed: float = 21.0, params: AircraftParams | None = None
+) -> ReferencePath:
+    """The reference path of pattern (kappa, gamma); see :class:`ReferencePath`."""
+    return ReferencePath(kappa, gamma, airspeed, params)
+
+
+@dataclass
+class PathLookup:
+    """Reference quantities of a batch at arc lengths s (all torch tensors, leading dim B).
+
+    Attributes:
+        position: (B, 3) NED [m]. psi: (B,) heading [rad]. course: (B,) [rad].
+        tangent: (B, 3) unit tangent. segment: (B,) long. state: (B, 16) trim state of the
+        segment (position and heading *not* filled in). delta_cmd: (B, 4). f_b: (B, 3)
+        specific force at trim [m/s^2]. kappa, gamma: (B,) scheduling parameters.
+    """
+
+    position: torch.Tensor
+    psi: torch.Tensor
+    course: torch.Tensor
+    tangent: torch.Tensor
+    segment: torch.Tensor
+    state: torch.Tensor
+    delta_cmd: torch.Tensor
+    f_b: torch.Tensor
+    kappa: torch.Tensor
+    gamma: torch.Tensor
+
+
+class PathBank:
+    """Several patterns as padded torch tensors, for batched lookup and projection (SPEC 4).
+
+    Args:
+        patterns: (kappa, gamma) pairs; pattern index i refers to ``patterns[i]``.
+        airspeed: trim airspeed [m/s].
+        params: aircraft parameters.
+        ds: spacing of the dense path table [m].
+        window_back, window_ahead: the virtual vehicle searches for the closest point in
+            [s_prev - window_back, s_prev + window_ahead] [m]; it never jumps to the other leg
+            at the figure-eight crossing and never moves back by more than ``window_back``.
+        dtype, device: of the tensors.
+    """
+
+    def __init__(
+        self,
+        patterns: Sequence[tuple[float, float]] | None = None,
+        airspeed: float = 21.0,
+        params: AircraftParams | None = None,
+        ds: float = 0.5,
+        window_back: float = 3.0,
+        window_ahead: float = 15.0,
+        dtype: torch.dtype = torch.float32,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        if ds <= 0 or window_back < 0 or window_ahead <= 0:
+            raise ValueError("ds and window_ahead must be positive, window_back non-negative")
+        self.patterns = [tuple(map(float, p)) for p in (patterns or default_patterns())]
+        if not self.patterns:
+            raise ValueError("PathBank needs at least one pattern")
+        self.paths = [ReferencePath(k, g, airspeed, params) for k, g in self.patterns]
+        self.ds = float(ds)
+        self.window_back, self.window_ahead = float(window_back), float(window_ahead)
+        self.n_back = int(math.ceil(window_back / ds))
+        self.window = self.n_back + int(math.ceil(window_ahead / ds)) + 1
+        dense = [p.dense(ds) for p in self.paths]
+        n_max = max(d.shape[0] for d in dense)
+        table = np.stack([np.vstack([d, np.repeat(d[-1:], n_max - d.shape[0], 0)]) for d in dense])
+        seg_starts = np.array([[s.s_start for s in p.segments] for p in self.paths])
+        seg_state = np.array([[s.trim.state for s in p.segments] for p in self.paths])
+        seg_cmd = np.array([[s.trim.delta_cmd for s in p.segments] for p in self.paths])
+        seg_fb = np.array([[s.trim.specific_force for s in p.segments] for p in self.paths])
+        seg_kg = np.array([[(s.kappa, s.gamma) for s in p.segments] for p in self.paths])
+
+        def t(a: np.ndarray, dt: torch.dtype = dtype) -> torch.Tensor:
+            return torch.as_tensor(a, dtype=dt, device=device)
+
+        self.table = t(table)  # (P, n_max, 8)
+        self.n_samples = t(np.array([d.shape[0] for d in dense]), torch.long)  # (P,)
+        self.lengths = t(np.array([p.length for p in self.paths]))  # (P,)
+        self.seg_starts = t(seg_starts)  # (P, 4)
+        self.seg_state = t(seg_state)  # (P, 4, 16)
+        self.seg_cmd = t(seg_cmd)  # (P, 4, 4)
+        self.seg_fb = t(seg_fb)  # (P, 4, 3)
+        self.seg_kg = t(seg_kg)  # (P, 4, 2)
+        self.dtype, self.device = dtype, torch.device(device)
+
+    def __len__(self) -> int:
+        return len(self.patterns)
+
+    def n_steps(self, dt: float = 0.04) -> torch.Tensor:
+        """(P,) long: episode length of each pattern in steps."""
+        return torch.tensor([p.n_steps(dt) for p in self.paths], device=self.device)
+
+    def pattern_index(self, kappa: float, gamma: float) -> int:
+        """Index of pattern (kappa, gamma); ValueError naming the known patterns if absent."""
+        for i, (k, g) in enumerate(self.patterns):
+            if abs(k - kappa) < 1e-12 and abs(g - gamma) < 1e-12:
+                return i
+        raise ValueError(f"unknown pattern ({kappa}, {gamma}); known: {self.patterns}")
+
+    def lookup(self, pattern: torch.Tensor, s: torch.Tensor) -> PathLookup:
+        """Reference quantities at arc length s (B,) of patterns ``pattern`` (B,) long."""
+        s = torch.minimum(torch.clamp(s, min=0.0), self.lengths[pattern])
+        f = s / self.ds
+        i0 = torch.minimum(f.floor().long(), self.n_samples[pattern] - 2).clamp(min=0)
+        frac = (f - i0.to(f.dtype)).clamp(0.0, 1.0).unsqueeze(-1)
+        r0 = self.table[pattern, i0]
+        r1 = self.table[pattern, i0 + 1]
+        row = r0 + frac * (r1 - r0)
+        seg = (s.unsqueeze(-1) >= self.seg_starts[pattern, 1:]).sum(-1)
+        tangent = row[:, _TX:_TZ + 1]
+        return PathLookup(
+            position=row[:, _X:_Z + 1],
+            psi=row[:, _PSI],
+            course=row[:, _CHI],
+            tangent=tangent / tangent.norm(dim=-1, keepdim=True),
+            segment=seg,
+            state=self.seg_state[pattern, seg],
+            delta_cmd=self.seg_cmd[pattern, seg],
+            f_b=self.seg_fb[pattern, seg],
+            kappa=self.seg_kg[pattern, seg, 0],
+            gamma=self.seg_kg[pattern, seg, 1],
+        )
+
+    def project(self, pattern: torch.Tensor, s_prev: torch.Tensor, position: torch.Tensor
+                ) -> torch.Tensor:
+        """Virtual vehicle: arc length (B,) of the closest path point near s_prev (SPEC 4).
+
+        The closest dense sample in the search window is refined by projecting onto the local
+        tangent, and the result is limited to [s_prev - window_back, length].
+
+        Args:
+            pattern: (B,) long pattern indices.
+            s_prev: (B,) previous arc length [m].
+            position: (B, 3) aircraft NED position [m].
+        """
+        base = (s_prev / self.ds).floor().long() - self.n_back
+        offs = torch.arange(self.window, device=position.device)
+        idx = torch.minimum((base.unsqueeze(-1) + offs).clamp(min=0),
+                            (self.n_samples[pattern] - 1).unsqueeze(-1))
+        rows = self.table[pattern.unsqueeze(-1), idx]  # (B, W, 8)
+        d2 = ((rows[..., _X:_Z + 1] - position.unsqueeze(1)) ** 2).sum(-1)
+        j = d2.argmin(dim=-1, keepdim=True)
+        best = rows.gather(1, j.unsqueeze(-1).expand(-1, -1, _NCOL)).squeeze(1)
+        i_best = idx.gather(1, j).squeeze(1)
+        along = ((position - best[:, _X:_Z + 1]) * best[:, _TX:_TZ + 1]).sum(-1)
+        s = i_best.to(position.dtype) * self.ds + along.clamp(-self.ds, self.ds)
+        s = torch.maximum(s, s_prev - self.window_back)
+        return torch.minimum(s.clamp(min=0.0), self.lengths[pattern])
+
+    @staticmethod
+    def path_frame_error(position: torch.Tensor, ref: PathLookup) -> torch.Tensor:
+        """Position error p - p_ref in the path frame (B, 3): along-track, cross-track, down.
+
+        Along-track is along the horizontal course, cross-track positive to the right of it,
+        the third component is the NED down error z - z_ref.
+        """
+        e = position - ref.position
+        c, s = torch.cos(ref.course), torch.sin(ref.course)
+        return torch.stack(
+            (c * e[:, 0] + s * e[:, 1], -s * e[:, 0] + c * e[:, 1], e[:, 2]), dim=-1
+        )
