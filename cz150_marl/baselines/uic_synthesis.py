@@ -38,26 +38,29 @@ Pipeline of :func:`synthesize` (the authors' MATLAB scripts ``LTIoptsolUIC.m`` /
 2. SDP 2: the same constraints with ``gamma = relax * xi_min`` fixed, pure feasibility (moves
    ``R_k - S_k^{-1}`` off singularity so that the controller is well conditioned).
 3. Controller reconstruction per k: ``E_k = sqrtm(R_k - S_k^{-1})``, ``P_k`` from
-   ``(S_k, E_k)``, and an LMI affine in ``J_k = [AK BK; CK DK]_k`` solved by margin maximisation then gain minimisation.
+   ``(S_k, E_k)``, and an LMI affine in ``J_k = [AK BK; CK DK]_k`` solved by margin maximisation
+   then gain minimisation (on an exactly equivalent reduced LMI by default, see
+   ``_controller_step``).
 4. Verification: the analysis SDP on the closed loop (:func:`analyze`), the spectral radius of the
    tail closed loop and a lower bound from the truncated closed-loop operator (:func:`verify`).
 
 Numerics: the SDPs are solved by Clarabel through cvxpy (SCS only on explicit request; UIC.md
-reports that SCS at default tolerances returned a level 7x too small). Every LMI is built with ``cp.bmat``
-and symmetrised before ``>>``. Because the controller only sees ``y`` and produces ``u``, a state
-scaling ``x = Tx x_s`` of the plant leaves the controller unchanged; :func:`synthesize` and
-:func:`analyze` accept ``Tx`` (a vector for a diagonal scaling, a matrix, or ``"auto"`` for
-:func:`balance_scaling`) and solve all SDPs on the scaled plant. Input / output scalings ``Tu, Ty``
-(``u = Tu u_s``, ``y = Ty y_s``) are performance-invariant too and undone on the controller
-(:func:`scale_plant`, :func:`unscale_controller`). Every reported level is re-certified a posteriori
-from the solver's Lyapunov matrices in floating point (:func:`certified_level`), so solver tolerance
-cannot make a level look smaller than it is.
+reports that SCS at default tolerances returned a level 7x too small). Every LMI is built with
+``cp.bmat`` and symmetrised before ``>>``. Because the controller only sees ``y`` and produces
+``u``, a state scaling ``x = Tx x_s`` of the plant leaves the controller unchanged;
+:func:`synthesize` and :func:`analyze` accept ``Tx`` (a vector for a diagonal scaling, a matrix,
+or ``"auto"`` for :func:`balance_scaling`) and solve all SDPs on the scaled plant. Input / output
+scalings ``Tu, Ty`` (``u = Tu u_s``, ``y = Ty y_s``) are performance-invariant too and undone on
+the controller (:func:`scale_plant`, :func:`unscale_controller`). Every reported level is
+re-certified a posteriori from the solver's Lyapunov matrices in floating point
+(:func:`certified_level`), so solver tolerance cannot make a level look smaller than it is.
 """
 
 from __future__ import annotations
 
 import json
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -350,7 +353,14 @@ def scale_plant(
     tu = _as_transform(Tu, dm["nu"], "Tu")
     ty = _as_transform(Ty, dm["ny"], "Ty")
     A, B1, B2, C1, C2, D12, D21, Lam = (
-        plant.A, plant.B1, plant.B2, plant.C1, plant.C2, plant.D12, plant.D21, plant.Lam,
+        plant.A,
+        plant.B1,
+        plant.B2,
+        plant.C1,
+        plant.C2,
+        plant.D12,
+        plant.D21,
+        plant.Lam,
     )
     if tx is not None:
         A = np.linalg.solve(tx, A @ tx)
@@ -398,8 +408,14 @@ def unscale_controller(
         CK = tu @ CK
         DK = tu @ DK
     return UICController(
-        AK=ctrl.AK.copy(), BK=BK, CK=CK, DK=DK, xi_min=ctrl.xi_min, xi=ctrl.xi,
-        level_target=ctrl.level_target, info=dict(ctrl.info),
+        AK=ctrl.AK.copy(),
+        BK=BK,
+        CK=CK,
+        DK=DK,
+        xi_min=ctrl.xi_min,
+        xi=ctrl.xi,
+        level_target=ctrl.level_target,
+        info=dict(ctrl.info),
     )
 
 
@@ -467,13 +483,18 @@ def _jsonable(obj: Any) -> Any:
 def _solve(prob: cp.Problem, solver: str, verbose: bool, what: str) -> dict[str, Any]:
     """Solve with Clarabel (default) or SCS (explicit fallback); raise if no usable solution."""
     name = solver.upper()
-    t0 = time.perf_counter()
-    if name == "CLARABEL":
-        prob.solve(solver=cp.CLARABEL, verbose=verbose)
-    elif name == "SCS":
-        prob.solve(solver=cp.SCS, verbose=verbose, eps_abs=1e-9, eps_rel=1e-9, max_iters=200_000)
-    else:
+    if name not in ("CLARABEL", "SCS"):
         raise ValueError(f"solver must be 'CLARABEL' or 'SCS', got {solver!r}")
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        # "optimal_inaccurate" is recorded in the stats; every level is re-certified afterwards
+        warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+        if name == "CLARABEL":
+            prob.solve(solver=cp.CLARABEL, verbose=verbose)
+        else:
+            prob.solve(
+                solver=cp.SCS, verbose=verbose, eps_abs=1e-9, eps_rel=1e-9, max_iters=200_000
+            )
     wall = time.perf_counter() - t0
     if prob.status not in _ACCEPTED:
         raise RuntimeError(f"{what}: solver {name} returned status {prob.status!r}")
@@ -502,8 +523,9 @@ def certified_level(
 
     For fixed ``P_k`` the certificate of the module docstring with ``e = 1`` holds for
     ``f1 = lam_max(Lam0^T P_0 Lam0)`` and
-    ``f2 = max_k lam_max(Bdd_k + Bxd_k^T (-Axx_k)^{-1} Bxd_k)`` provided every ``P_k > 0`` and every state block ``Axx_k = Acl^T P_{k+1} Acl + Ccl^T Ccl - P_k``
-    is negative definite. (A certificate with general ``e`` maps to this one by ``P -> e P``.)
+    ``f2 = max_k lam_max(Bdd_k + Bxd_k^T (-Axx_k)^{-1} Bxd_k)`` provided every ``P_k > 0`` and
+    every state block ``Axx_k = Acl^T P_{k+1} Acl + Ccl^T Ccl - P_k`` is negative definite.
+    (A certificate with general ``e`` maps to this one by ``P -> e P``.)
 
     Args:
         mats: closed-loop ``(Acl, Bcl, Ccl, Dcl)`` for k = 0..N (k = N repeated afterwards).
@@ -819,7 +841,11 @@ def synthesize(
     dm = ps.dims
     n = dm["n"]
     info: dict[str, Any] = {
-        "N": N, "relax": relax, "solver": solver, "margin": margin, "reduce_lmi": reduce_lmi,
+        "N": N,
+        "relax": relax,
+        "solver": solver,
+        "margin": margin,
+        "reduce_lmi": reduce_lmi,
     }
     info["scaled"] = {"Tx": tx is not None, "Tu": Tu is not None, "Ty": Ty is not None}
 
@@ -849,16 +875,18 @@ def synthesize(
     for k in range(N + 1):
         Pk, _, lk = lyap[k]
         _, Pinv_next, _ = lyap[min(k + 1, N)]
-        J, det = _controller_step(
-            ps, data, Pk, Pinv_next, jmax, reduce_lmi, solver, verbose, k
-        )
+        J, det = _controller_step(ps, data, Pk, Pinv_next, jmax, reduce_lmi, solver, verbose, k)
         J_list.append(J)
         per_k.append({"eig_min_R_minus_Sinv": lk["eig_min_R_minus_Sinv"], **det})
     info["controller"] = {"wall_s": time.perf_counter() - t0, "per_k": per_k}
     Js = np.stack(J_list)
     ctrl_s = UICController(
-        AK=Js[:, :n, :n], BK=Js[:, :n, n:], CK=Js[:, n:, :n], DK=Js[:, n:, n:],
-        xi_min=xi_min, level_target=target,
+        AK=Js[:, :n, :n],
+        BK=Js[:, :n, n:],
+        CK=Js[:, n:, :n],
+        DK=Js[:, n:, n:],
+        xi_min=xi_min,
+        level_target=target,
     )
 
     # level certified by the synthesis certificate itself (P_k built from R_k, S_k, scaled by e)
@@ -899,12 +927,11 @@ def _analysis_sdp(
         Mx = np.hstack([A, B])
         Mz = np.hstack([C, D])
         Pn = P[min(k + 1, N)]
-        rhs = cp.bmat(
-            [[P[k], np.zeros((nxi, nd))], [np.zeros((nd, nxi)), f2 * np.eye(nd)]]
-        )
+        rhs = cp.bmat([[P[k], np.zeros((nxi, nd))], [np.zeros((nd, nxi)), f2 * np.eye(nd)]])
         lmi = Mx.T @ Pn @ Mx + Mz.T @ Mz - rhs
         cons.append(-_sym(lmi) - margin * np.eye(nxi + nd) >> 0)
-        cons.append(_sym(P[k]) - margin * np.eye(nxi) >> 0)
+    # P_N > 0; then P_k > Acl_k^T P_{k+1} Acl_k >= 0 for k < N follows from the LMIs
+    cons.append(_sym(P[N]) - margin * np.eye(nxi) >> 0)
     if nx0:
         cons.append(_sym(f1 * np.eye(nx0) - lam0.T @ P[0] @ lam0) - margin * np.eye(nx0) >> 0)
     prob = cp.Problem(cp.Minimize(f1 + f2), cons)
@@ -1102,9 +1129,7 @@ def verify(
     out["xi_target"] = float(target)
     t0 = time.perf_counter()
     try:
-        lvl, det = analyze(
-            plant, ctrl, N, solver=solver, margin=margin, Tx=Tx, details=True
-        )
+        lvl, det = analyze(plant, ctrl, N, solver=solver, margin=margin, Tx=Tx, details=True)
         out["xi_analysis"] = float(lvl)
         out["xi_analysis_solver"] = det["solver_level"]
         out["analysis_wall_s"] = det["stats"]["wall_s"]

@@ -274,6 +274,10 @@ class GameCore:
             "aircraft": torch.nan_to_num(obs_air, 0.0).clamp(-1.0, 1.0),
             "adversary": torch.nan_to_num(obs_adv, 0.0).clamp(-1.0, 1.0),
             "path_error": true_pos_err.norm(dim=-1),
+            "tracking_error": err,
+            "cmd_ref": ref.delta_cmd,
+            "kappa": ref.kappa,
+            "gamma": ref.gamma,
         }
 
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:
@@ -363,9 +367,8 @@ class GameCore:
             | (euler[:, 1].abs() > self._max_pitch)
         )
         truncated = (t_next >= self.n_steps[state["pattern"]]) & ~terminated
-        out = {
-            "aircraft": obs["aircraft"],
-            "adversary": obs["adversary"],
+        out = dict(obs)
+        out.update({
             "path_error": torch.nan_to_num(obs["path_error"], 1e6, 1e6, 1e6),
             "reward": reward,
             "terminated": terminated,
@@ -373,6 +376,6 @@ class GameCore:
             "delta_c": delta_c,
             "cmd": cmd,
             "saturated": (cmd <= self.cmd_min) | (cmd >= self.cmd_max),
-        }
+        })
         out.update({f"reward_{k}": v for k, v in terms.items()})
         return new, out

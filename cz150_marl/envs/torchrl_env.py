@@ -1,0 +1,300 @@
+"""Native batched TorchRL environment over :class:`~cz150_marl.envs.core.GameCore`.
+
+Laid out exactly as TorchRL's ``PettingZooWrapper`` lays out ``cz150_rarl_v0`` (one group per
+agent, agent dimension 1), so policies and losses are written once for both:
+
+=================================  ==================  =====================================
+key                                shape               meaning
+=================================  ==================  =====================================
+(group, "observation")             (N, 1, obs_dim)     normalised observation in [-1, 1]
+(group, "action")                  (N, 1, act_dim)     action in [-1, 1] (clipped)
+(group, "reward")                  (N, 1, 1)           aircraft reward; adversary: negative
+(group, "done" / "terminated" /    (N, 1, 1)           per-group flags (equal for all groups)
+ "truncated")
+(group, "info", key)               (N, 1, ...)         ``INFO_KEYS`` telemetry
+"done" / "terminated" /            (N, 1)              root flags
+"truncated"
+=================================  ==================  =====================================
+
+Groups are ``aircraft`` and (``uncertainty="adversarial"``) ``adversary``; a group given a
+fixed policy in ``opponents`` disappears from the specs and is driven internally. Finished
+sub-environments are reset by TorchRL's ``step_and_maybe_reset`` (collectors do it); every
+sub-environment has its own seed (``seed + i``) and episode counter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from cz150_marl.aircraft import AircraftParams
+from cz150_marl.envs.config import EnvConfig
+from cz150_marl.envs.core import REWARD_TERMS, GameCore
+
+__all__ = ["Cz150TorchRLEnv", "make_torchrl_env", "INFO_KEYS", "FixedPolicy"]
+
+#: Telemetry returned under (group, "info"): name -> per-env shape.
+INFO_KEYS: dict[str, tuple[int, ...]] = {
+    "path_error": (),
+    **{f"reward_{n}": () for n in REWARD_TERMS},
+    "delta_c": (6,),
+    "cmd": (4,),
+    "saturated": (4,),
+}
+
+FixedPolicy = Callable[..., torch.Tensor]
+
+
+def _call_fixed(policy: FixedPolicy, obs: torch.Tensor, context: dict[str, torch.Tensor]
+                ) -> torch.Tensor:
+    """Call a fixed opponent: ``policy(obs)`` or, if it sets ``uses_context``, with context."""
+    if getattr(policy, "uses_context", False):
+        return policy(obs, context)
+    return policy(obs)
+
+
+def info_from_out(out: Mapping[str, torch.Tensor], dtype: torch.dtype) -> dict[str, torch.Tensor]:
+    """Collect the ``INFO_KEYS`` entries of a core step output as float tensors."""
+    return {k: out[k].to(dtype) for k in INFO_KEYS}
+
+
+class Cz150TorchRLEnv(EnvBase):
+    """Batched aircraft-vs-adversary env (see the module docstring).
+
+    Args:
+        num_envs: batch size N.
+        config: game settings (default :class:`EnvConfig`).
+        aircraft: aircraft parameters.
+        device: torch device of the simulation and of all outputs.
+        opponents: fixed policies by group name, e.g. ``{"adversary": frozen_policy}``; each maps
+            its (N, obs_dim) observation to an (N, act_dim) action (with ``uses_context = True``
+            it also receives a dict with the raw ``tracking_error``, ``cmd_ref``, ``kappa``,
+            ``gamma`` and ``t``; an optional ``reset(mask)`` method is called at resets).
+        compile: compile the core step with ``torch.compile``.
+        seed: base seed; sub-env i uses ``seed + i``.
+        reset_options: fixed ``pattern`` (index or (kappa, gamma)), ``wind`` (3,) NED, ``delay``
+            for every reset (evaluation uses per-env tensors instead).
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        num_envs: int = 8,
+        config: EnvConfig | None = None,
+        aircraft: AircraftParams | None = None,
+        device: torch.device | str = "cpu",
+        opponents: Mapping[str, FixedPolicy] | None = None,
+        compile: bool = False,
+        seed: int = 0,
+        reset_options: Mapping[str, Any] | None = None,
+    ) -> None:
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
+        self.core = GameCore(config, aircraft, device=self.device, compile=compile)
+        self.cfg = self.core.cfg
+        self.opponents = dict(opponents or {})
+        for name in self.opponents:
+            if name not in self.core.agents:
+                raise ValueError(f"opponent {name!r} is not an agent of this env "
+                                 f"({self.core.agents})")
+        self.groups = tuple(g for g in self.core.agents if g not in self.opponents)
+        if not self.groups:
+            raise ValueError("every agent has a fixed policy: nothing left to act")
+        self.reset_options = dict(reset_options or {})
+        n = self.batch_size[0]
+        self._seeds = torch.arange(n, device=self.device) + int(seed)
+        self._episodes = torch.full((n,), -1, dtype=torch.long, device=self.device)
+        self._state: dict[str, torch.Tensor] | None = None
+        self._last: TensorDictBase | None = None
+        self._make_specs()
+
+    # ------------------------------------------------------------------ specs
+    def _make_specs(self) -> None:
+        n, dev, dt = self.batch_size[0], self.device, torch.float32
+        obs, act, rew, done = {}, {}, {}, {}
+        for g in self.groups:
+            od, ad = self.core.obs_dim[g], self.core.act_dim[g]
+            info = Composite(
+                {k: Unbounded(shape=(n, 1, *s), dtype=dt, device=dev) for k, s in INFO_KEYS.items()},
+                shape=(n, 1),
+            )
+            obs[g] = Composite(
+                observation=Bounded(-1.0, 1.0, shape=(n, 1, od), dtype=dt, device=dev),
+                info=info, shape=(n, 1),
+            )
+            act[g] = Composite(
+                action=Bounded(-1.0, 1.0, shape=(n, 1, ad), dtype=dt, device=dev), shape=(n, 1)
+            )
+            rew[g] = Composite(reward=Unbounded(shape=(n, 1, 1), dtype=dt, device=dev),
+                               shape=(n, 1))
+            done[g] = Composite(
+                {k: Categorical(2, shape=(n, 1, 1), dtype=torch.bool, device=dev)
+                 for k in ("done", "terminated", "truncated")},
+                shape=(n, 1),
+            )
+        for k in ("done", "terminated", "truncated"):
+            done[k] = Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev)
+        self.observation_spec = Composite(obs, shape=(n,))
+        self.action_spec = Composite(act, shape=(n,))
+        self.reward_spec = Composite(rew, shape=(n,))
+        self.done_spec = Composite(done, shape=(n,))
+
+    # ---------------------------------------------------------------- helpers
+    def _set_seed(self, seed: int | None) -> None:
+        seed = 0 if seed is None else int(seed)
+        self._seeds = torch.arange(self.batch_size[0], device=self.device) + seed
+        self._episodes.fill_(-1)
+        self._state = None
+
+    def _override(self, name: str) -> torch.Tensor | None:
+        n = self.batch_size[0]
+        value = self.reset_options.get(name)
+        if value is None:
+            return None
+        if name == "pattern":
+            if isinstance(value, (tuple, list)):
+                value = self.core.bank.pattern_index(*value)
+            return torch.full((n,), int(value), dtype=torch.long, device=self.device)
+        if name == "wind":
+            return torch.as_tensor(value, dtype=self.core.dtype, device=self.device).expand(n, 3)
+        return torch.full((n,), int(value), dtype=torch.long, device=self.device)
+
+    def _context(self, obs: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        assert self._state is not None
+        return {"tracking_error": obs["tracking_error"], "cmd_ref": obs["cmd_ref"],
+                "kappa": obs["kappa"], "gamma": obs["gamma"], "t": self._state["t"],
+                "segment_start": self._state["t"] == 0}
+
+    def _pack(self, obs: Mapping[str, torch.Tensor], info: Mapping[str, torch.Tensor],
+              reward: torch.Tensor | None, terminated: torch.Tensor, truncated: torch.Tensor
+              ) -> TensorDict:
+        n = self.batch_size[0]
+        done = terminated | truncated
+        data: dict[str, Any] = {
+            "done": done.view(n, 1), "terminated": terminated.view(n, 1),
+            "truncated": truncated.view(n, 1),
+        }
+        sign = {"aircraft": 1.0, "adversary": -1.0}
+        for g in self.groups:
+            entry = {
+                "observation": obs[g].to(torch.float32).unsqueeze(1),
+                "info": TensorDict({k: v.unsqueeze(1) for k, v in info.items()},
+                                   batch_size=(n, 1)),
+                "done": done.view(n, 1, 1), "terminated": terminated.view(n, 1, 1),
+                "truncated": truncated.view(n, 1, 1),
+            }
+            if reward is not None:
+                entry["reward"] = (sign[g] * reward).to(torch.float32).view(n, 1, 1)
+            data[g] = TensorDict(entry, batch_size=(n, 1))
+        return TensorDict(data, batch_size=(n,), device=self.device)
+
+    # ------------------------------------------------------------ reset / step
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        n = self.batch_size[0]
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(n, -1).any(-1)
+        if self._state is None or mask is None:
+            mask = torch.ones(n, dtype=torch.bool, device=self.device)
+        self._episodes = torch.where(mask, self._episodes + 1, self._episodes)
+        fresh = self.core.initial_state(
+            self._seeds, self._episodes, pattern=self._override("pattern"),
+            wind=self._override("wind"), delay=self._override("delay"),
+        )
+        self._state = fresh if self._state is None else GameCore.merge(self._state, fresh, mask)
+        for pol in self.opponents.values():
+            if hasattr(pol, "reset"):
+                pol.reset(mask)
+        obs = self.core.observe(self._state)
+        info = info_from_out({**self.core.zero_info(n), "path_error": obs["path_error"]},
+                             torch.float32)
+        zeros = torch.zeros(n, dtype=torch.bool, device=self.device)
+        out = self._pack(obs, info, None, zeros, zeros)
+        if self._last is not None and not bool(mask.all()):
+            keep = self._last.exclude(*[(g, "reward") for g in self.groups])
+            out = _select(mask, out, keep)
+        self._last_obs = obs
+        self._last = out
+        return out
+
+    def _actions(self, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
+        n = self.batch_size[0]
+        actions = {}
+        for g in self.groups:
+            a = tensordict.get((g, "action"), None)
+            want = (n, 1, self.core.act_dim[g])
+            if a is None:
+                raise ValueError(f"missing action for agent {g!r} (key ({g!r}, 'action'))")
+            if tuple(a.shape) != want:
+                raise ValueError(f"action of agent {g!r} must have shape {want}, "
+                                 f"got {tuple(a.shape)}")
+            if not torch.isfinite(a).all():
+                raise ValueError(f"action of agent {g!r} contains non-finite values")
+            actions[g] = a.reshape(n, -1).to(self.core.dtype)
+        ctx = self._context(self._last_obs)
+        for g, pol in self.opponents.items():
+            a = _call_fixed(pol, self._last_obs[g], ctx)
+            a = torch.as_tensor(a, device=self.device).reshape(n, self.core.act_dim[g])
+            if not torch.isfinite(a).all():
+                raise ValueError(f"fixed policy for agent {g!r} returned non-finite actions")
+            actions[g] = a.to(self.core.dtype)
+        return actions
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        actions = self._actions(tensordict)
+        self._state, out = self.core.step(self._state, actions["aircraft"],
+                                          actions.get("adversary"))
+        self._last_obs = out
+        info = info_from_out(out, torch.float32)
+        td = self._pack(out, info, out["reward"], out["terminated"], out["truncated"])
+        self._last = td
+        return td
+
+    @property
+    def state(self) -> dict[str, torch.Tensor] | None:
+        """The batched game state (read-only use; see :mod:`cz150_marl.envs.core`)."""
+        return self._state
+
+
+def _select(mask: torch.Tensor, new: TensorDictBase, old: TensorDictBase) -> TensorDictBase:
+    """Per-env select of two tensordicts with batch (N,): new where mask, else old."""
+    out = new.clone()
+    for key in new.keys(include_nested=True, leaves_only=True):
+        if key not in old.keys(include_nested=True, leaves_only=True):
+            continue
+        a, b = new.get(key), old.get(key)
+        m = mask.reshape(-1, *([1] * (a.dim() - 1)))
+        out.set(key, torch.where(m, a, b))
+    return out
+
+
+def make_torchrl_env(num_envs: int = 8, device: str | torch.device = "cpu", *,
+                     aircraft: AircraftParams | None = None,
+                     opponents: Mapping[str, FixedPolicy] | None = None,
+                     compile: bool = False, seed: int = 0,
+                     reset_options: Mapping[str, Any] | None = None,
+                     **options: Any) -> Cz150TorchRLEnv:
+    """Build the native batched env; ``options`` are :class:`EnvConfig` fields.
+
+    Example:
+        >>> env = make_torchrl_env(num_envs=8, uncertainty="adversarial")
+        >>> td = env.rollout(10, break_when_any_done=False)
+    """
+    from cz150_marl.envs.config import env_config_from_dict
+
+    config = options.pop("config", None)
+    if config is None:
+        config = env_config_from_dict(options)
+    elif options:
+        raise ValueError("pass either config= or EnvConfig fields, not both")
+    return Cz150TorchRLEnv(num_envs, config, aircraft, device, opponents, compile, seed,
+                           reset_options)
