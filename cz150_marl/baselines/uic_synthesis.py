@@ -49,7 +49,7 @@ reports that SCS at default tolerances returned a level 7x too small). Every LMI
 ``cp.bmat`` and symmetrised before ``>>``. Because the controller only sees ``y`` and produces
 ``u``, a state scaling ``x = Tx x_s`` of the plant leaves the controller unchanged;
 :func:`synthesize` and :func:`analyze` accept ``Tx`` (a vector for a diagonal scaling, a matrix,
-or ``"auto"`` for :func:`balance_scaling`) and solve all SDPs on the scaled plant. Input / output
+or ``"auto"`` for :func:`balance_scaling`, the default) and solve all SDPs on the scaled plant. Input / output
 scalings ``Tu, Ty`` (``u = Tu u_s``, ``y = Ty y_s``) are performance-invariant too and undone on
 the controller (:func:`scale_plant`, :func:`unscale_controller`). Every reported level is
 re-certified a posteriori from the solver's Lyapunov matrices in floating point
@@ -67,7 +67,7 @@ from typing import Any
 
 import cvxpy as cp
 import numpy as np
-from scipy.linalg import block_diag, matrix_balance, null_space, orth
+from scipy.linalg import block_diag, matrix_balance, null_space, orth, solve_discrete_lyapunov
 
 __all__ = [
     "Plant",
@@ -789,7 +789,7 @@ def synthesize(
     margin: float = 1e-9,
     verbose: bool = False,
     *,
-    Tx: np.ndarray | Sequence[float] | str | None = None,  # noqa: N803
+    Tx: np.ndarray | Sequence[float] | str | None = "auto",  # noqa: N803
     Tu: np.ndarray | Sequence[float] | None = None,  # noqa: N803
     Ty: np.ndarray | Sequence[float] | None = None,  # noqa: N803
     jmax: float = 1e3,
@@ -814,7 +814,8 @@ def synthesize(
         margin: margin of the strict LMIs (``LMI + margin I <= 0``).
         verbose: print solver output.
         Tx: state scaling ``x = Tx x_s`` used for all SDPs: (n,) diagonal, (n, n), "auto"
-            (:func:`balance_scaling`) or None. Does not change the controller.
+            (default, :func:`balance_scaling`, powers of 2, identity for a balanced A) or None.
+            Does not change the controller, only the conditioning of the SDPs.
         Tu: input scaling ``u = Tu u_s`` used for the SDPs, undone on the result.
         Ty: measurement scaling ``y = Ty y_s`` used for the SDPs, undone on the result.
         jmax: bound on ``||[AK BK; CK DK]_k||_2`` during margin maximisation (scaled coordinates).
@@ -938,12 +939,51 @@ def _analysis_sdp(
     stats = _solve(prob, solver, verbose, "analysis SDP")
     Pv = [np.asarray((Pk.value + Pk.value.T) / 2) for Pk in P]
     level, det = certified_level(mats, Pv, lam0)
+    det["repair_delta"] = 0.0
+    if not np.isfinite(level):
+        level, det = _repair_certificate(mats, Pv, lam0, det)
     return {
         "level": level,
         "solver_level": float(np.sqrt(max(f1.value + f2.value, 0.0))),
         "certificate": det,
         "stats": stats,
     }
+
+
+def _repair_certificate(
+    mats: Sequence[tuple[np.ndarray, ...]],
+    P: list[np.ndarray],  # noqa: N803
+    lam0: np.ndarray,
+    det: dict[str, Any],
+) -> tuple[float, dict[str, Any]]:
+    """Make solver round-off violations of the strict test vanish: ``P_k <- P_k + delta Q_k``.
+
+    ``Q_N = Acl_N^T Q_N Acl_N + I`` (needs rho(Acl_N) < 1) and ``Q_k = Acl_k^T Q_{k+1} Acl_k + I``
+    make every state block ``Axx_k`` exactly ``delta`` more negative and every ``P_k`` more
+    positive. Larger delta makes the test pass more surely but inflates f2 (through
+    ``(-Axx)^{-1}``), so the smallest level over a geometric grid of delta (from twice the
+    violation, factor 3, 12 values) is kept.
+    """
+    A_N = mats[-1][0]  # noqa: N806
+    if not np.max(np.abs(np.linalg.eigvals(A_N))) < 1:
+        return float("inf"), det
+    nxi = A_N.shape[0]
+    Q = [np.zeros((nxi, nxi))] * len(mats)  # noqa: N806
+    Q[-1] = solve_discrete_lyapunov(A_N.T, np.eye(nxi))
+    for k in range(len(mats) - 2, -1, -1):
+        Ak = mats[k][0]
+        Q[k] = Ak.T @ Q[k + 1] @ Ak + np.eye(nxi)
+    Q = [(Qk + Qk.T) / 2 for Qk in Q]  # noqa: N806
+    scale = max(np.linalg.norm(Pk, 2) for Pk in P)
+    delta0 = max(2.0 * max(det["lam_max_Axx"], -det["lam_min_P"], 0.0), 1e-13 * scale)
+    best, best_det = float("inf"), det
+    for i in range(12):
+        delta = delta0 * 3.0**i
+        Pd = [Pk + delta * Qk for Pk, Qk in zip(P, Q, strict=True)]  # noqa: N806
+        level, new = certified_level(mats, Pd, lam0)
+        if level < best:
+            best, best_det = level, {**new, "repair_delta": float(delta)}
+    return best, best_det
 
 
 def analyze(
@@ -953,7 +993,7 @@ def analyze(
     *,
     solver: str = "CLARABEL",
     margin: float = 1e-9,
-    Tx: np.ndarray | Sequence[float] | str | None = None,  # noqa: N803
+    Tx: np.ndarray | Sequence[float] | str | None = "auto",  # noqa: N803
     verbose: bool = False,
     details: bool = False,
 ) -> float | tuple[float, dict[str, Any]]:
@@ -962,7 +1002,9 @@ def analyze(
     The closed loop is time varying for k < N and invariant afterwards; one ``P_k`` per k = 0..N
     (``P_{N+1} = P_N``). e is normalised to 1 (scaling invariance), the SDP minimises ``f1 + f2``
     and the returned level is re-certified in floating point from the solver's ``P_k``
-    (:func:`certified_level`); it is ``inf`` if those ``P_k`` fail the strict test.
+    (:func:`certified_level`). Should round-off make those ``P_k`` fail the strict test, they are
+    repaired by ``P_k + delta Q_k`` with Lyapunov-recursion ``Q_k`` (``delta`` in the details); the
+    level is ``inf`` only if that fails too (e.g. an unstable tail).
 
     Args:
         plant: the plant.
@@ -970,7 +1012,8 @@ def analyze(
         N: number of distinct time indices minus one (default ``ctrl.N``; must be >= ctrl.N).
         solver: "CLARABEL" or "SCS".
         margin: margin of the strict LMIs.
-        Tx: plant state scaling for the SDP (see :func:`synthesize`); does not change the level.
+        Tx: plant state scaling for the SDP (default "auto", see :func:`synthesize`); does not
+            change the level.
         verbose: print solver output.
         details: also return a dict with solver level, certificate details and timings.
 
@@ -1097,7 +1140,7 @@ def verify(
     tol: float = 1e-4,
     solver: str = "CLARABEL",
     margin: float = 1e-9,
-    Tx: np.ndarray | Sequence[float] | str | None = None,  # noqa: N803
+    Tx: np.ndarray | Sequence[float] | str | None = "auto",  # noqa: N803
     horizon: int = 300,
     iters: int = 50,
 ) -> dict[str, Any]:
@@ -1115,7 +1158,7 @@ def verify(
         tol: relative tolerance of (a) and (c).
         solver: SDP solver for the analysis.
         margin: LMI margin for the analysis.
-        Tx: plant state scaling for the analysis SDP.
+        Tx: plant state scaling for the analysis SDP (default "auto").
         horizon: horizon of the lower bound.
         iters: iterations of the lower bound.
 

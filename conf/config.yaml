@@ -1,0 +1,28 @@
+# cz150-marl training run. Defaults reproduce the paper: RARL, Table III, N_iter = 100.
+defaults:
+  - aircraft: cz150
+  - env: default
+  - train: rarl
+  - ppo: paper
+  - logging: default
+  - experiment: null
+  - override hydra/job_logging: default
+  - _self_
+
+seed: 0           # seeds network init, sampling and (via seed * 1000003 + ...) the env streams
+resume: true      # continue from <run dir>/checkpoints/last.pt when it exists
+name: ${train.mode}
+
+hydra:
+  run:
+    # Deterministic run directory: rerunning the same command resumes the same run.
+    dir: outputs/${name}/${hydra:job.override_dirname}
+  sweep:
+    dir: multirun/${name}
+    subdir: ${hydra:job.override_dirname}
+  job:
+    chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [resume, logging.progress, logging.tensorboard, hydra.launcher.n_jobs,
+                       train.device, train.compile_env, train.compile_update]

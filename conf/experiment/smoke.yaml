@@ -1,0 +1,13 @@
+# @package _global_
+# A tiny run (about a minute on a 2-core laptop): checks the whole pipeline, learns nothing.
+train:
+  n_iter: 2
+  n_envs: 4
+  compile_env: false
+  compile_update: false
+ppo:
+  n_steps: 64
+  minibatch_size: 64
+  n_epochs: 2
+logging:
+  tensorboard: true

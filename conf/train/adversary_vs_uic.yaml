@@ -1,0 +1,9 @@
+# Evaluation adversary: trained against the fixed switched UIC controller (paper IV-A).
+mode: adversary_vs_uic
+n_iter: 100             # N_iter (paper: 100, 500, 1000)
+n_envs: 8               # parallel environments
+device: cpu
+compile_env: true       # torch.compile the simulator step (~60 s once, cached on disk)
+compile_update: true    # torch.compile the PPO minibatch update
+save_every: 10          # keep checkpoints/iter_XXXX.pt every this many iterations
+uic_controllers: ""     # UIC controller set (.npz); empty = the one shipped with the package

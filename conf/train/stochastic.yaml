@@ -1,0 +1,9 @@
+# Stochastic-uncertainty baseline: aircraft only, Delta_C driven by uniform random rates.
+mode: stochastic
+n_iter: 100             # N_iter (paper: 100, 500, 1000)
+n_envs: 8               # parallel environments
+device: cpu
+compile_env: true       # torch.compile the simulator step (~60 s once, cached on disk)
+compile_update: true    # torch.compile the PPO minibatch update
+save_every: 10          # keep checkpoints/iter_XXXX.pt every this many iterations
+uic_controllers: ""     # only for adversary_vs_uic

@@ -1,0 +1,50 @@
+"""The aircraft-vs-adversary game and its adapters.
+
+:mod:`.config` (typed settings) -> :mod:`.core` (batched pure game: reset / observe / step)
+-> :mod:`.pettingzoo_env` (PettingZoo ParallelEnv ``cz150_rarl_v0``, one env) and
+:mod:`.torchrl_env` (native batched TorchRL env). :mod:`.render` draws flights (matplotlib,
+imported only when rendering).
+
+The public names below are loaded lazily, so ``import cz150_marl.envs.core`` does not import
+PettingZoo, gymnasium or TorchRL.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__all__ = [
+    "EnvConfig",
+    "env_config_from_dict",
+    "GameCore",
+    "Cz150ParallelEnv",
+    "parallel_env",
+    "Cz150TorchRLEnv",
+    "make_torchrl_env",
+    "INFO_KEYS",
+]
+
+_WHERE = {
+    "EnvConfig": "config",
+    "env_config_from_dict": "config",
+    "GameCore": "core",
+    "Cz150ParallelEnv": "pettingzoo_env",
+    "parallel_env": "pettingzoo_env",
+    "Cz150TorchRLEnv": "torchrl_env",
+    "make_torchrl_env": "torchrl_env",
+    "INFO_KEYS": "torchrl_env",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _WHERE:
+        module = importlib.import_module(f"{__name__}.{_WHERE[name]}")
+        value = getattr(module, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

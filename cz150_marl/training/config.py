@@ -1,0 +1,183 @@
+"""Typed configuration of a training run; mirrors the yaml groups in ``conf/``.
+
+Hydra's DictConfig is converted once, in ``train.py``, by :func:`run_config_from_dict`; library
+code only ever sees these dataclasses. Every invalid value fails at start-up with a
+``ValueError`` naming its key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from cz150_marl.aircraft import AircraftParams, aircraft_from_dict
+from cz150_marl.envs.config import EnvConfig, env_config_from_dict
+
+__all__ = ["PPOConfig", "TrainConfig", "LoggingConfig", "RunConfig", "run_config_from_dict",
+           "TRAIN_MODES"]
+
+#: Training modes: which agents learn and under which uncertainty.
+TRAIN_MODES = {
+    # mode: (env uncertainty, trained groups in update order, fixed aircraft)
+    "rarl": ("adversarial", ("aircraft", "adversary"), None),
+    "stochastic": ("stochastic", ("aircraft",), None),
+    "adversary_vs_uic": ("adversarial", ("adversary",), "uic"),
+}
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters (paper Table III; SB3 defaults where the paper relied on them).
+
+    Attributes:
+        lr: Adam learning rate. adam_eps: Adam epsilon (SB3: 1e-5).
+        n_steps: rollout length per env and per update. minibatch_size: samples per gradient
+            step. n_epochs: passes over each rollout.
+        gamma: discount. gae_lambda: GAE parameter. clip_epsilon: PPO clip range.
+        ent_coef: entropy coefficient. vf_coef: value-loss coefficient (MSE loss, i.e. SB3's
+            0.5 * mean((R - V)^2)). max_grad_norm: gradient clipping (global norm).
+        normalize_advantage: per-minibatch advantage normalisation (SB3 default).
+        hidden: hidden widths of every actor and critic MLP. log_std_init: initial log std.
+    """
+
+    lr: float = 3e-4
+    adam_eps: float = 1e-5
+    n_steps: int = 2048
+    minibatch_size: int = 64
+    n_epochs: int = 10
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_epsilon: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    normalize_advantage: bool = True
+    hidden: tuple[int, ...] = (64, 64)
+    log_std_init: float = 0.0
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Schedule and runtime of a run.
+
+    Attributes:
+        mode: ``rarl`` (Algorithm 1), ``stochastic`` (aircraft only, stochastic Delta_C) or
+            ``adversary_vs_uic`` (an adversary trained against the fixed UIC baseline).
+        n_iter: RARL iterations N_iter. n_envs: parallel envs.
+        device: torch device. compile_env: compile the simulator step. compile_update: compile
+            the PPO update step. save_every: keep a numbered checkpoint every this many
+            iterations (``checkpoints/last.pt`` is rewritten after every phase).
+        uic_controllers: path of the UIC controller set (``adversary_vs_uic``); empty = the
+            shipped one.
+    """
+
+    mode: str = "rarl"
+    n_iter: int = 100
+    n_envs: int = 8
+    device: str = "cpu"
+    compile_env: bool = True
+    compile_update: bool = True
+    save_every: int = 10
+    uic_controllers: str = ""
+
+
+@dataclass(frozen=True)
+class LoggingConfig:
+    """Outputs. csv: ``metrics.csv``. tensorboard: ``tb/`` event files. progress: tqdm bar."""
+
+    csv: bool = True
+    tensorboard: bool = True
+    progress: bool = True
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything a run needs. ``resume``: continue from ``checkpoints/last.pt`` if present."""
+
+    aircraft: AircraftParams = field(default_factory=AircraftParams)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    logging: LoggingConfig = field(default_factory=LoggingConfig)
+    seed: int = 0
+    resume: bool = True
+
+    def __post_init__(self) -> None:
+        t, p = self.train, self.ppo
+        if t.mode not in TRAIN_MODES:
+            raise ValueError(f"train.mode must be one of {sorted(TRAIN_MODES)}, got {t.mode!r}")
+        for key, value in (("train.n_iter", t.n_iter), ("train.n_envs", t.n_envs),
+                           ("train.save_every", t.save_every), ("ppo.n_steps", p.n_steps),
+                           ("ppo.minibatch_size", p.minibatch_size),
+                           ("ppo.n_epochs", p.n_epochs)):
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{key} must be a positive integer, got {value!r}")
+        batch = t.n_envs * p.n_steps
+        if p.minibatch_size > batch:
+            raise ValueError(f"ppo.minibatch_size ({p.minibatch_size}) is larger than the batch "
+                             f"train.n_envs * ppo.n_steps = {batch}")
+        for key, value, lo, hi in (("ppo.lr", p.lr, 0.0, 1.0), ("ppo.gamma", p.gamma, 0.0, 1.0),
+                                   ("ppo.gae_lambda", p.gae_lambda, 0.0, 1.0),
+                                   ("ppo.clip_epsilon", p.clip_epsilon, 0.0, 1.0)):
+            if not lo < value <= hi:
+                raise ValueError(f"{key} must be in ({lo}, {hi}], got {value!r}")
+        for key, value in (("ppo.ent_coef", p.ent_coef), ("ppo.vf_coef", p.vf_coef),
+                           ("ppo.max_grad_norm", p.max_grad_norm), ("ppo.adam_eps", p.adam_eps)):
+            if value < 0:
+                raise ValueError(f"{key} must be non-negative, got {value!r}")
+        if not p.hidden or any(h < 1 for h in p.hidden):
+            raise ValueError(f"ppo.hidden must be a non-empty list of positive widths, "
+                             f"got {p.hidden!r}")
+        want = TRAIN_MODES[t.mode][0]
+        if self.env.uncertainty != want:
+            raise ValueError(f"train.mode={t.mode} needs env.uncertainty={want}, got "
+                             f"{self.env.uncertainty} (leave env.uncertainty unset)")
+
+    @property
+    def trained_groups(self) -> tuple[str, ...]:
+        return TRAIN_MODES[self.train.mode][1]
+
+    @property
+    def fixed_aircraft(self) -> str | None:
+        return TRAIN_MODES[self.train.mode][2]
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _build(cls: type, data: dict[str, Any] | None, key: str) -> Any:
+    data = dict(data or {})
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise ValueError(f"unknown key(s) in {key}: {sorted(unknown)}")
+    data = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    try:
+        return cls(**data)
+    except TypeError as exc:
+        raise ValueError(f"invalid {key} config: {exc}") from exc
+
+
+def run_config_from_dict(data: dict[str, Any]) -> RunConfig:
+    """Build a :class:`RunConfig` from a plain dict (e.g. ``OmegaConf.to_container(cfg)``).
+
+    ``env.uncertainty`` follows ``train.mode`` unless given explicitly. Keys that are not part of
+    the schema (``name``, ``experiment``, ``hydra``) are ignored.
+    """
+    data = dict(data)
+    train = _build(TrainConfig, data.get("train"), "train")
+    env = dict(data.get("env") or {})
+    env.setdefault("uncertainty", TRAIN_MODES.get(train.mode, ("adversarial",))[0])
+    if env.get("uncertainty") is None:
+        env["uncertainty"] = TRAIN_MODES.get(train.mode, ("adversarial",))[0]
+    return RunConfig(
+        aircraft=aircraft_from_dict({k: v for k, v in (data.get("aircraft") or {}).items()
+                                     if k != "name"}),
+        env=env_config_from_dict(env),
+        ppo=_build(PPOConfig, data.get("ppo"), "ppo"),
+        train=train,
+        logging=_build(LoggingConfig, data.get("logging"), "logging"),
+        seed=int(data.get("seed", 0)),
+        resume=bool(data.get("resume", True)),
+    )

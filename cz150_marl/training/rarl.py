@@ -1,0 +1,360 @@
+"""RARL trainer (paper III-E, Algorithm 1): TorchRL collector, one ClipPPOLoss per agent.
+
+Every training object is a dict keyed by agent group (``actor``, ``critic``, ``loss``, ``gae``,
+``optim``); the schedule only decides which group trains now:
+
+    for i in 1..N_iter:
+        for group in trained_groups:        # rarl: aircraft, then adversary
+            batch = collect n_envs x n_steps with every policy acting, the others frozen
+            PPO(batch, group)                # GAE + n_epochs of minibatch ClipPPOLoss steps
+            checkpoint (iteration, next phase, weights, optimizers, RNG) atomically
+
+``stochastic`` trains the aircraft alone under stochastic Delta_C; ``adversary_vs_uic`` trains
+an adversary against the fixed UIC controller. A run directory holds ``config.yaml``,
+``checkpoints/last.pt`` (rewritten after every phase) and ``checkpoints/iter_XXXX.pt`` (every
+``save_every`` iterations and at the end), ``metrics.csv``, ``tb/`` and ``policies/<group>.pt``
+(deterministic policies for :func:`cz150_marl.training.models.load_policy`).
+
+Resuming (same run directory): weights, optimizers, iteration, phase and RNG states are
+restored; the environments restart fresh episodes (re-seeded from the iteration), since a
+collector's in-flight episodes are not part of a checkpoint.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from cz150_marl.envs.torchrl_env import Cz150TorchRLEnv
+from cz150_marl.training.checkpoint import atomic_save, load_file, rng_state, set_rng_state
+from cz150_marl.training.config import RunConfig
+from cz150_marl.training.models import make_actor, make_critic, policy_net, save_policy
+
+__all__ = ["Trainer", "CHECKPOINT_VERSION"]
+
+CHECKPOINT_VERSION = 1
+
+
+def _env_seed(seed: int, iteration: int) -> int:
+    return (int(seed) * 1_000_003 + 7919 * int(iteration)) % (2**31 - 1)
+
+
+class Trainer:
+    """Runs one training job in ``run_dir`` (see the module docstring).
+
+    Args:
+        cfg: the run configuration.
+        run_dir: output directory (created).
+        fixed_aircraft: policy for a fixed aircraft (``adversary_vs_uic``); built from the
+            shipped UIC controllers when None.
+    """
+
+    def __init__(self, cfg: RunConfig, run_dir: str | Path, fixed_aircraft: Any = None) -> None:
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.ckpt_dir = self.run_dir / "checkpoints"
+        self.device = torch.device(cfg.train.device)
+        torch.manual_seed(cfg.seed)
+        self.groups = cfg.trained_groups
+        opponents = {}
+        if cfg.fixed_aircraft is not None:
+            if fixed_aircraft is None:
+                from cz150_marl.baselines.uic import load_uic_policy
+
+                fixed_aircraft = load_uic_policy(cfg.train.uic_controllers or None,
+                                                 num_envs=cfg.train.n_envs, config=cfg.env,
+                                                 aircraft=cfg.aircraft, device=self.device)
+            opponents["aircraft"] = fixed_aircraft
+        self.opponents = opponents
+        self.iteration, self.phase = 0, 0
+        self.env = self._make_env(_env_seed(cfg.seed, 0))
+        p = cfg.ppo
+        self.actor, self.critic, self.loss, self.gae, self.optim = {}, {}, {}, {}, {}
+        for g in self.env.groups:
+            od, ad = self.env.core.obs_dim[g], self.env.core.act_dim[g]
+            self.actor[g] = make_actor(g, od, ad, p.hidden, p.log_std_init).to(self.device)
+            self.critic[g] = make_critic(g, od, p.hidden).to(self.device)
+        for g in self.groups:
+            loss = ClipPPOLoss(
+                self.actor[g], self.critic[g], clip_epsilon=p.clip_epsilon,
+                entropy_bonus=p.ent_coef > 0, entropy_coeff=p.ent_coef, critic_coeff=p.vf_coef,
+                loss_critic_type="l2", normalize_advantage=p.normalize_advantage,
+            )
+            keys = dict(action=(g, "action"), sample_log_prob=(g, "action_log_prob"),
+                        value=(g, "state_value"), advantage=(g, "advantage"),
+                        value_target=(g, "value_target"), reward=(g, "reward"),
+                        done=(g, "done"), terminated=(g, "terminated"))
+            loss.set_keys(**keys)
+            self.loss[g] = loss
+            gae = GAE(gamma=p.gamma, lmbda=p.gae_lambda, value_network=self.critic[g],
+                      vectorized=False)
+            gae.set_keys(**{k: v for k, v in keys.items() if k not in ("action",)})
+            self.gae[g] = gae
+            params = list(self.actor[g].parameters()) + list(self.critic[g].parameters())
+            self.optim[g] = torch.optim.Adam(params, lr=p.lr, eps=p.adam_eps)
+        self._update_step = {g: self._make_update_step(g) for g in self.groups}
+        self.metrics_path = self.run_dir / "metrics.csv"
+        self._tb = None
+        self._episode_return = torch.zeros(cfg.train.n_envs)
+        self._collector: Collector | None = None
+        self._iter: Iterator | None = None
+
+    # ----------------------------------------------------------------- set-up
+    def _make_env(self, seed: int) -> Cz150TorchRLEnv:
+        cfg = self.cfg
+        return Cz150TorchRLEnv(cfg.train.n_envs, cfg.env, cfg.aircraft, self.device,
+                               opponents=self.opponents, compile=cfg.train.compile_env,
+                               seed=seed)
+
+    def _start_collector(self) -> None:
+        """(Re)build the collector; the env is re-seeded from the current iteration."""
+        if self._collector is not None:
+            self._collector.shutdown()
+        self.env.set_seed(_env_seed(self.cfg.seed, self.iteration))
+        policy = TensorDictSequential(*[self.actor[g] for g in self.env.groups])
+        self._collector = Collector(
+            self.env, policy, frames_per_batch=self.cfg.train.n_envs * self.cfg.ppo.n_steps,
+            total_frames=-1, exploration_type=ExplorationType.RANDOM,
+            auto_register_policy_transforms=False,
+        )
+        self._iter = iter(self._collector)
+        self._episode_return.zero_()
+
+    def _make_update_step(self, g: str):
+        loss_module, optim = self.loss[g], self.optim[g]
+        params = list(self.actor[g].parameters()) + list(self.critic[g].parameters())
+        max_norm = self.cfg.ppo.max_grad_norm
+
+        def update(sub: TensorDictBase) -> tuple[torch.Tensor, ...]:
+            out = loss_module(sub)
+            total = out["loss_objective"] + out["loss_critic"]
+            if "loss_entropy" in out.keys():
+                total = total + out["loss_entropy"]
+            total.backward()
+            gn = torch.nn.utils.clip_grad_norm_(params, max_norm)
+            optim.step()
+            optim.zero_grad(set_to_none=False)
+            return (out["loss_objective"].detach(), out["loss_critic"].detach(),
+                    out["kl_approx"].detach(), out["clip_fraction"].detach(), gn.detach())
+
+        if self.cfg.train.compile_update:
+            return torch.compile(update)
+        return update
+
+    # ---------------------------------------------------------------- updates
+    def ppo_update(self, g: str, batch: TensorDictBase) -> dict[str, float]:
+        """GAE then n_epochs x minibatches of ClipPPOLoss for group g only."""
+        p = self.cfg.ppo
+        with torch.no_grad():
+            self.gae[g](batch)
+        data = batch.reshape(-1)
+        n = data.shape[0]
+        mbs = p.minibatch_size
+        n_mb = n // mbs
+        acc = torch.zeros(5)
+        steps = 0
+        for _ in range(p.n_epochs):
+            perm = torch.randperm(n, device=data.device)
+            for i in range(n_mb):
+                sub = data[perm[i * mbs:(i + 1) * mbs]]
+                acc += torch.stack(self._update_step[g](sub))
+                steps += 1
+        acc /= max(steps, 1)
+        value = batch.get((g, "state_value")).reshape(-1)
+        target = batch.get((g, "value_target")).reshape(-1)
+        var = target.var()
+        ev = float(1.0 - (target - value).var() / var) if var > 0 else float("nan")
+        log_std = policy_net(self.actor[g]).log_std.detach()
+        entropy = float((0.5 + 0.5 * math.log(2 * math.pi) + log_std).sum())
+        return {
+            f"train/{g}/loss_objective": float(acc[0]),
+            f"train/{g}/loss_critic": float(acc[1]),
+            f"train/{g}/approx_kl": float(acc[2]),
+            f"train/{g}/clip_fraction": float(acc[3]),
+            f"train/{g}/grad_norm": float(acc[4]),
+            f"train/{g}/explained_variance": ev,
+            f"train/{g}/entropy": entropy,
+            f"train/{g}/std": float(log_std.exp().mean()),
+        }
+
+    def rollout_stats(self, g: str, batch: TensorDictBase) -> dict[str, float]:
+        """Per-step reward, path error and completed-episode returns of a batch."""
+        grp = self.env.groups[0]
+        reward = batch.get(("next", grp, "reward")).reshape(batch.shape)
+        if grp != "aircraft":
+            reward = -reward
+        done = batch.get(("next", "done")).reshape(batch.shape)
+        path_err = batch.get(("next", grp, "info", "path_error")).reshape(batch.shape)
+        term = batch.get(("next", "terminated")).reshape(batch.shape)
+        returns = []
+        ret = self._episode_return
+        for t in range(reward.shape[1]):
+            ret = ret + reward[:, t].cpu()
+            d = done[:, t].cpu()
+            if d.any():
+                returns.extend(ret[d].tolist())
+                ret = torch.where(d, torch.zeros_like(ret), ret)
+        self._episode_return = ret
+        n_done = int(done.sum())
+        return {
+            f"rollout/{g}/reward_per_step": float(reward.mean()),
+            f"rollout/{g}/path_error_mean": float(path_err.mean()),
+            f"rollout/{g}/path_error_max": float(path_err.max()),
+            f"rollout/{g}/episodes": n_done,
+            f"rollout/{g}/failure_rate": float(term.sum()) / max(n_done, 1),
+            f"rollout/{g}/episode_return": (sum(returns) / len(returns)) if returns
+            else float("nan"),
+        }
+
+    # ------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "version": CHECKPOINT_VERSION,
+            "iteration": self.iteration,
+            "phase": self.phase,
+            "config": self.cfg.to_dict(),
+            "actor": {g: m.state_dict() for g, m in self.actor.items()},
+            "critic": {g: m.state_dict() for g, m in self.critic.items()},
+            "optim": {g: o.state_dict() for g, o in self.optim.items()},
+            "rng": rng_state(),
+        }
+
+    def save_checkpoint(self, numbered: bool = False) -> Path:
+        blob = self.state_dict()
+        path = self.ckpt_dir / "last.pt"
+        atomic_save(blob, path)
+        if numbered:
+            atomic_save(blob, self.ckpt_dir / f"iter_{self.iteration:04d}.pt")
+        return path
+
+    def load_checkpoint(self, path: str | Path) -> None:
+        blob = load_file(path, self.device)
+        if blob.get("version") != CHECKPOINT_VERSION or "actor" not in blob:
+            raise ValueError(f"{path}: not a cz150_marl training checkpoint "
+                             f"(version {blob.get('version')!r})")
+        try:
+            for g, m in self.actor.items():
+                m.load_state_dict(blob["actor"][g])
+                self.critic[g].load_state_dict(blob["critic"][g])
+            for g, o in self.optim.items():
+                o.load_state_dict(blob["optim"][g])
+        except (KeyError, RuntimeError) as exc:
+            raise ValueError(f"{path}: checkpoint does not match this configuration "
+                             f"({type(exc).__name__}: {exc})") from exc
+        self.iteration, self.phase = int(blob["iteration"]), int(blob["phase"])
+        set_rng_state(blob["rng"])
+
+    def save_policies(self) -> None:
+        meta = {"config": self.cfg.to_dict(), "iteration": self.iteration}
+        for g in self.env.groups:
+            save_policy(self.run_dir / "policies" / f"{g}.pt", policy_net(self.actor[g]),
+                        {**meta, "group": g})
+
+    # ---------------------------------------------------------------- logging
+    def _log(self, row: dict[str, Any]) -> None:
+        if self.cfg.logging.csv:
+            new = not self.metrics_path.exists()
+            with open(self.metrics_path, "a", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=list(row))
+                if new:
+                    writer.writeheader()
+                writer.writerow(row)
+        if self.cfg.logging.tensorboard:
+            if self._tb is None:
+                try:
+                    from torch.utils.tensorboard import SummaryWriter
+                except ImportError:  # pragma: no cover - optional dependency
+                    self._tb = False
+                else:
+                    self._tb = SummaryWriter(str(self.run_dir / "tb"))
+            if self._tb:
+                for k, v in row.items():
+                    if isinstance(v, (int, float)) and k != "iteration" and math.isfinite(v):
+                        self._tb.add_scalar(k, v, row["iteration"])
+                self._tb.flush()
+
+    # ------------------------------------------------------------------- run
+    def run(self, resume: bool | None = None) -> dict[str, Any]:
+        """Train until ``train.n_iter`` iterations are complete; returns the last metrics."""
+        resume = self.cfg.resume if resume is None else resume
+        last = self.ckpt_dir / "last.pt"
+        if resume and last.exists():
+            self.load_checkpoint(last)
+            self._truncate_metrics()
+        n_iter = self.cfg.train.n_iter
+        bar = None
+        if self.cfg.logging.progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=n_iter, initial=self.iteration, desc="RARL", unit="it",
+                       dynamic_ncols=True)
+        row: dict[str, Any] = {}
+        self._start_collector()
+        pending: dict[str, Any] = {}
+        try:
+            while self.iteration < n_iter:
+                g = self.groups[self.phase]
+                t0 = time.perf_counter()
+                with set_exploration_type(ExplorationType.RANDOM):
+                    batch = next(self._iter)
+                t1 = time.perf_counter()
+                pending.update(self.rollout_stats(g, batch))
+                pending.update(self.ppo_update(g, batch))
+                t2 = time.perf_counter()
+                frames = batch.numel()
+                pending[f"time/{g}/collect_s"] = t1 - t0
+                pending[f"time/{g}/update_s"] = t2 - t1
+                pending[f"time/{g}/env_steps_per_s"] = frames / max(t1 - t0, 1e-9)
+                self.phase += 1
+                if bar is not None:
+                    bar.set_postfix(phase=g, path_err=f"{pending[f'rollout/{g}/path_error_mean']:.2f}",
+                                    sps=f"{frames / max(t1 - t0, 1e-9):,.0f}")
+                if self.phase == len(self.groups):
+                    self.phase = 0
+                    self.iteration += 1
+                    row = {"iteration": self.iteration, **pending}
+                    pending = {}
+                    self._log(row)
+                    self.save_checkpoint(numbered=(self.iteration % self.cfg.train.save_every
+                                                   == 0 or self.iteration == n_iter))
+                    self.save_policies()
+                    if bar is not None:
+                        bar.update(1)
+                else:
+                    self.save_checkpoint()
+        finally:
+            if bar is not None:
+                bar.close()
+            if self._collector is not None:
+                self._collector.shutdown()
+                self._collector = None
+            if self._tb:
+                self._tb.close()
+        self.save_policies()
+        return row
+
+    def _truncate_metrics(self) -> None:
+        """Drop metric rows past the restored iteration (a kill between log and checkpoint)."""
+        if not self.metrics_path.exists():
+            return
+        with open(self.metrics_path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        keep = [r for r in rows if int(float(r["iteration"])) <= self.iteration]
+        if len(keep) != len(rows):
+            with open(self.metrics_path, "w", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+                writer.writeheader()
+                writer.writerows(keep)

@@ -1,0 +1,38 @@
+"""Train RARL / stochastic / adversary-vs-UIC policies (paper III-E) from the Hydra CLI.
+
+Examples:
+    python train.py                                   # RARL, paper settings, N_iter = 100
+    python train.py experiment=smoke                  # tiny end-to-end run (~1 min)
+    python train.py train=stochastic train.n_iter=500 seed=3
+    python train.py -m train=rarl,stochastic train.n_iter=100,500 seed=0,1,2,3 \
+        hydra/launcher=local                          # the paper's 16 + adversary runs
+    python train.py train=adversary_vs_uic            # the evaluation adversary
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> float:
+    from cz150_marl.training.config import run_config_from_dict
+    from cz150_marl.training.rarl import Trainer
+
+    run_cfg = run_config_from_dict(OmegaConf.to_container(cfg, resolve=True))
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
+    row = Trainer(run_cfg, run_dir).run()
+    key = "rollout/aircraft/path_error_mean"
+    value = float(row.get(key, row.get("rollout/adversary/path_error_mean", float("nan"))))
+    print(f"run directory: {run_dir}\nfinal mean path error: {value:.3f} m")
+    return value
+
+
+if __name__ == "__main__":
+    main()
