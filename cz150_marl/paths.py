@@ -301,7 +301,9 @@ class PathBank:
     ) -> None:
         if ds <= 0 or window_back < 0 or window_ahead <= 0:
             raise ValueError("ds and window_ahead must be positive, window_back non-negative")
-        self.patterns = [tuple(map(float, p)) for p in (patterns or default_patterns())]
+        if patterns is None:
+            patterns = default_patterns()
+        self.patterns = [tuple(map(float, p)) for p in patterns]
         if not self.patterns:
             raise ValueError("PathBank needs at least one pattern")
         self.paths = [ReferencePath(k, g, airspeed, params) for k, g in self.patterns]
@@ -350,7 +352,10 @@ class PathBank:
         s = torch.minimum(torch.clamp(s, min=0.0), self.lengths[pattern])
         f = s / self.ds
         i0 = torch.minimum(f.floor().long(), self.n_samples[pattern] - 2).clamp(min=0)
-        frac = (f - i0.to(f.dtype)).clamp(0.0, 1.0).unsqueeze(-1)
+        # Rows sit every ds except the last (at s = length): interpolate over the true width.
+        s0 = i0.to(s.dtype) * self.ds
+        width = torch.minimum(s0 + self.ds, self.lengths[pattern]) - s0
+        frac = ((s - s0) / width.clamp(min=1e-9)).clamp(0.0, 1.0).unsqueeze(-1)
         r0 = self.table[pattern, i0]
         r1 = self.table[pattern, i0 + 1]
         row = r0 + frac * (r1 - r0)

@@ -12,8 +12,10 @@ __all__ = ["simulate"]
 
 
 def _as_tensor(name: str, value, dtype: torch.dtype) -> torch.Tensor:
-    t = torch.as_tensor(np.asarray(value) if not isinstance(value, torch.Tensor) else value)
-    t = t.to(dtype)
+    if isinstance(value, torch.Tensor):
+        t = value.to(dtype)
+    else:
+        t = torch.tensor(np.array(value, dtype=np.float64), dtype=dtype)  # copy: input may be read-only
     if not torch.isfinite(t).all():
         raise ValueError(f"{name} contains non-finite values")
     return t

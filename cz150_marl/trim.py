@@ -140,8 +140,10 @@ def _solve(kappa: float, gamma: float, airspeed: float, params: AircraftParams) 
     xn = x.numpy().copy()
     xn.setflags(write=False)
     cmd.setflags(write=False)
-    f_b = specific_force(x, params).numpy()
-    v_ned = body_to_ned(x[S.EULER], x[S.VEL]).numpy()
+    f_b = specific_force(x, params).numpy().copy()
+    v_ned = body_to_ned(x[S.EULER], x[S.VEL]).numpy().copy()
+    for arr in (f_b, v_ned):
+        arr.setflags(write=False)
     return Trim(
         kappa=kappa,
         gamma=gamma,

@@ -68,7 +68,8 @@ def test_load_aircraft_equals_defaults_field_by_field(path):
 def test_yaml_lists_every_field():
     """Every dataclass field is spelled out in the yaml (no silent fallback to a default)."""
     data = _raw_yaml()
-    nested = {"aero": AeroCoefficients, "actuators": ActuatorParams, "uncertainty": UncertaintyBounds}
+    nested = {"aero": AeroCoefficients, "actuators": ActuatorParams,
+              "uncertainty": UncertaintyBounds}
     top = {f.name for f in dataclasses.fields(AircraftParams)}
     assert set(data) == top
     for key, cls in nested.items():

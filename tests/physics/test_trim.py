@@ -91,7 +91,7 @@ def test_all_con_trims_need_admissible_throttle():
     # More throttle to climb: at each kappa the motor speed increases with gamma.
     for i in range(len(K_CON)):
         row = dt[i * len(GAMMA_CON):(i + 1) * len(GAMMA_CON)]
-        assert all(a < b for a, b in zip(row, row[1:]))
+        assert all(a < b for a, b in zip(row[:-1], row[1:], strict=True))
 
 
 def test_all_con_trims_have_surface_commands_inside_pwm_limits():
