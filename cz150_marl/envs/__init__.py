@@ -2,7 +2,8 @@
 
 :mod:`.config` (typed settings) -> :mod:`.core` (batched pure game: reset / observe / step)
 -> :mod:`.pettingzoo_env` (PettingZoo ParallelEnv ``cz150_rarl_v0``, one env) and
-:mod:`.torchrl_env` (native batched TorchRL env). :mod:`.render` draws flights (matplotlib,
+:mod:`.torchrl_env` (native batched TorchRL env); :mod:`.gym_env` (single-agent Gymnasium
+view, adversary fixed). :mod:`.render` draws flights (matplotlib,
 imported only when rendering).
 
 The public names below are loaded lazily, so ``import cz150_marl.envs.core`` does not import
@@ -23,6 +24,7 @@ __all__ = [
     "Cz150TorchRLEnv",
     "make_torchrl_env",
     "INFO_KEYS",
+    "AircraftGymEnv",
 ]
 
 _WHERE = {
@@ -34,6 +36,7 @@ _WHERE = {
     "Cz150TorchRLEnv": "torchrl_env",
     "make_torchrl_env": "torchrl_env",
     "INFO_KEYS": "torchrl_env",
+    "AircraftGymEnv": "gym_env",
 }
 
 

@@ -1,0 +1,128 @@
+"""End-to-end tests of train.py: outputs, resume after a kill, sweeps."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from cz150_marl.training.checkpoint import load_file
+from cz150_marl.training.models import load_policy
+
+from _train_utils import REPO, run_train
+
+
+def read_metrics(run_dir: Path) -> list[dict[str, str]]:
+    with open(run_dir / "metrics.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_smoke_rarl_outputs(smoke_run: Path) -> None:
+    cfg = yaml.safe_load((smoke_run / "config.yaml").read_text())
+    assert cfg["train"]["mode"] == "rarl" and cfg["train"]["n_iter"] == 2
+    rows = read_metrics(smoke_run)
+    assert [int(r["iteration"]) for r in rows] == [1, 2]
+    for key in ("train/aircraft/loss_objective", "train/adversary/loss_critic",
+                "train/aircraft/approx_kl", "train/aircraft/clip_fraction",
+                "train/aircraft/explained_variance", "rollout/aircraft/path_error_mean",
+                "time/aircraft/env_steps_per_s"):
+        assert key in rows[0], key
+    ckpt = load_file(smoke_run / "checkpoints" / "last.pt")
+    assert ckpt["iteration"] == 2 and ckpt["phase"] == 0
+    assert set(ckpt["actor"]) == {"aircraft", "adversary"}
+    assert set(ckpt["optim"]) == {"aircraft", "adversary"}
+    assert {"python", "numpy", "torch"} <= set(ckpt["rng"])
+    assert (smoke_run / "checkpoints" / "iter_0002.pt").exists()
+    assert any((smoke_run / "tb").iterdir())
+    pol = load_policy(smoke_run / "policies" / "aircraft.pt")
+    act = pol(torch.zeros(5, 27))
+    assert act.shape == (5, 4) and torch.isfinite(act).all()
+    assert load_policy(smoke_run / "policies" / "adversary.pt")(torch.zeros(2, 19)).shape == (2, 6)
+    # no temporary files left behind by the atomic writes
+    assert not list((smoke_run / "checkpoints").glob("*.tmp"))
+
+
+def test_smoke_stochastic(tmp_path: Path) -> None:
+    run_train("experiment=smoke", "train=stochastic", f"hydra.run.dir={tmp_path}")
+    rows = read_metrics(tmp_path)
+    assert len(rows) == 2
+    assert not any(k.startswith("train/adversary") for k in rows[0])
+    ckpt = load_file(tmp_path / "checkpoints" / "last.pt")
+    assert set(ckpt["actor"]) == {"aircraft"}
+    assert (tmp_path / "policies" / "aircraft.pt").exists()
+    assert not (tmp_path / "policies" / "adversary.pt").exists()
+
+
+def test_kill_and_resume(tmp_path: Path) -> None:
+    overrides = ["experiment=smoke", "train.n_iter=4", f"hydra.run.dir={tmp_path}",
+                 "logging.tensorboard=false", "logging.progress=false"]
+    cmd = [sys.executable, str(REPO / "train.py"), *overrides]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    last = tmp_path / "checkpoints" / "last.pt"
+    deadline = time.time() + 240
+    killed_at = None
+    try:
+        while time.time() < deadline and proc.poll() is None:
+            if last.exists():
+                try:
+                    it = load_file(last)["iteration"]
+                except ValueError:
+                    it = -1  # never happens with atomic writes; keep polling
+                assert it != -1, "checkpoint was unreadable while being written"
+                if it >= 1:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    killed_at = it
+                    break
+            time.sleep(0.05)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert killed_at is not None and killed_at < 4, "run finished before it could be killed"
+    # the same command resumes and completes
+    run_train(*overrides)
+    rows = read_metrics(tmp_path)
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4]
+    assert load_file(last)["iteration"] == 4
+
+
+def test_resume_finished_run_is_a_no_op(smoke_run: Path, tmp_path: Path) -> None:
+    import shutil
+
+    run = tmp_path / "copy"
+    shutil.copytree(smoke_run, run)
+    before = (run / "metrics.csv").read_text()
+    run_train("experiment=smoke", f"hydra.run.dir={run}")
+    assert (run / "metrics.csv").read_text() == before
+
+
+def test_joblib_sweep_two_seeds(tmp_path: Path) -> None:
+    run_train("-m", "experiment=smoke", "seed=0,1", "hydra/launcher=local",
+              f"hydra.sweep.dir={tmp_path}", "logging.tensorboard=false", timeout=400)
+    runs = sorted(p.parent.parent for p in tmp_path.rglob("policies/aircraft.pt"))
+    assert len(runs) == 2
+    seeds = sorted(yaml.safe_load((r / "config.yaml").read_text())["seed"] for r in runs)
+    assert seeds == [0, 1]
+    a = [read_metrics(r)[0]["train/aircraft/loss_critic"] for r in runs]
+    assert a[0] != a[1]
+
+
+@pytest.mark.parametrize("override, key", [
+    ("train.n_iter=-1", "train.n_iter"),
+    ("ppo.minibatch_size=100000", "ppo.minibatch_size"),
+    ("train.mode=bogus", "train.mode"),
+    ("ppo.n_steps=0", "ppo.n_steps"),
+])
+def test_invalid_config_names_the_key(tmp_path: Path, override: str, key: str) -> None:
+    proc = run_train("experiment=smoke", override, f"hydra.run.dir={tmp_path}", check=False)
+    assert proc.returncode != 0
+    assert key in proc.stderr + proc.stdout

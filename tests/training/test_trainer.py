@@ -1,0 +1,101 @@
+"""Unit tests of the trainer: per-group isolation and determinism."""
+
+from __future__ import annotations
+
+import torch
+
+from cz150_marl.training.config import LoggingConfig, PPOConfig, RunConfig, TrainConfig
+from cz150_marl.training.rarl import Trainer
+
+
+def tiny_config(seed: int = 0, mode: str = "rarl") -> RunConfig:
+    from cz150_marl.envs.config import EnvConfig
+
+    unc = "adversarial" if mode == "rarl" else "stochastic"
+    return RunConfig(
+        env=EnvConfig(uncertainty=unc),
+        train=TrainConfig(mode=mode, n_iter=1, n_envs=4, compile_env=False, compile_update=False),
+        ppo=PPOConfig(n_steps=32, minibatch_size=32, n_epochs=2),
+        logging=LoggingConfig(csv=False, tensorboard=False, progress=False),
+        seed=seed,
+    )
+
+
+def collect(trainer: Trainer):
+    trainer._start_collector()
+    batch = next(trainer._iter)
+    trainer._collector.shutdown()
+    trainer._collector = None
+    return batch
+
+
+def params(module: torch.nn.Module) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in module.parameters()]
+
+
+def test_update_touches_only_its_group(tmp_path) -> None:
+    tr = Trainer(tiny_config(), tmp_path)
+    batch = collect(tr)
+    frozen = params(tr.actor["adversary"]) + params(tr.critic["adversary"])
+    moving = params(tr.actor["aircraft"]) + params(tr.critic["aircraft"])
+    tr.ppo_update("aircraft", batch)
+    after_frozen = params(tr.actor["adversary"]) + params(tr.critic["adversary"])
+    after_moving = params(tr.actor["aircraft"]) + params(tr.critic["aircraft"])
+    assert all(torch.equal(a, b) for a, b in zip(frozen, after_frozen))
+    assert any(not torch.equal(a, b) for a, b in zip(moving, after_moving))
+    # and the other way round
+    batch = collect(tr)
+    frozen = params(tr.actor["aircraft"]) + params(tr.critic["aircraft"])
+    tr.ppo_update("adversary", batch)
+    assert all(torch.equal(a, b) for a, b in
+               zip(frozen, params(tr.actor["aircraft"]) + params(tr.critic["aircraft"])))
+
+
+def test_gae_writes_only_its_group(tmp_path) -> None:
+    tr = Trainer(tiny_config(), tmp_path)
+    batch = collect(tr)
+    with torch.no_grad():
+        tr.gae["aircraft"](batch)
+    assert ("aircraft", "advantage") in batch.keys(True)
+    assert "advantage" not in batch.keys()
+    assert ("adversary", "advantage") not in batch.keys(True)
+    adv_air = batch.get(("aircraft", "advantage")).clone()
+    with torch.no_grad():
+        tr.gae["adversary"](batch)
+    assert torch.equal(batch.get(("aircraft", "advantage")), adv_air)
+    # zero-sum: the adversary's rewards are the negative of the aircraft's
+    assert torch.equal(batch.get(("next", "adversary", "reward")),
+                       -batch.get(("next", "aircraft", "reward")))
+
+
+def test_same_seed_same_metrics(tmp_path) -> None:
+    rows = []
+    for i in range(2):
+        tr = Trainer(tiny_config(seed=3), tmp_path / f"r{i}")
+        rows.append(tr.run())
+    keys = [k for k in rows[0] if not k.startswith("time/")]
+    assert {k: rows[0][k] for k in keys} == {k: rows[1][k] for k in keys}
+    other = Trainer(tiny_config(seed=4), tmp_path / "r2").run()
+    assert other["train/aircraft/loss_critic"] != rows[0]["train/aircraft/loss_critic"]
+
+
+def test_checkpoint_round_trip(tmp_path) -> None:
+    tr = Trainer(tiny_config(), tmp_path)
+    tr.iteration, tr.phase = 3, 1
+    path = tr.save_checkpoint()
+    tr2 = Trainer(tiny_config(), tmp_path / "other")
+    tr2.load_checkpoint(path)
+    assert (tr2.iteration, tr2.phase) == (3, 1)
+    for g in ("aircraft", "adversary"):
+        for a, b in zip(tr.actor[g].parameters(), tr2.actor[g].parameters()):
+            assert torch.equal(a, b)
+
+
+def test_corrupt_checkpoint_is_named(tmp_path) -> None:
+    import pytest
+
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    tr = Trainer(tiny_config(), tmp_path / "run")
+    with pytest.raises(ValueError, match="bad.pt"):
+        tr.load_checkpoint(bad)
