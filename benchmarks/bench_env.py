@@ -113,7 +113,7 @@ def main() -> None:
         PettingZooWrapper(parallel_env(), seed=0), args.steps_pz // 2, 20, scale))
     native = {}
     for n in (8, 1024):
-        native[n] = make_torchrl_env(n, seed=0, compile=compile_)
+        native[n] = make_torchrl_env(n, seed=0, compile_core=compile_)
         steps = args.steps_native * (4 if n == 8 else 1)
         run(f"native_{n}", lambda n=n, steps=steps: rate_torchrl(native[n], steps, 5, scale))
     run("core_1024", lambda: rate_core(native[1024].core, 1024, args.steps_native, scale))

@@ -75,7 +75,9 @@ class Cz150TorchRLEnv(EnvBase):
             its (N, obs_dim) observation to an (N, act_dim) action (with ``uses_context = True``
             it also receives a dict with the raw ``tracking_error``, ``cmd_ref``, ``kappa``,
             ``gamma`` and ``t``; an optional ``reset(mask)`` method is called at resets).
-        compile: compile the core step with ``torch.compile``.
+        compile_core: compile the core step with ``torch.compile`` (named so because
+            TorchRL's EnvBase takes ``compile=`` itself, to compile ``step_and_maybe_reset``
+            with all its TensorDict plumbing -- slow to trace and full of graph breaks).
         seed: base seed; sub-env i uses ``seed + i``.
         reset_options: fixed ``pattern`` (index or (kappa, gamma)), ``wind`` (3,) NED, ``delay``
             for every reset (evaluation uses per-env tensors instead).
@@ -90,14 +92,14 @@ class Cz150TorchRLEnv(EnvBase):
         aircraft: AircraftParams | None = None,
         device: torch.device | str = "cpu",
         opponents: Mapping[str, FixedPolicy] | None = None,
-        compile: bool = False,
+        compile_core: bool = False,
         seed: int = 0,
         reset_options: Mapping[str, Any] | None = None,
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         super().__init__(device=device, batch_size=torch.Size([int(num_envs)]))
-        self.core = GameCore(config, aircraft, device=self.device, compile=compile)
+        self.core = GameCore(config, aircraft, device=self.device, compile=compile_core)
         self.cfg = self.core.cfg
         self.opponents = dict(opponents or {})
         for name in self.opponents:
@@ -280,10 +282,12 @@ def _select(mask: torch.Tensor, new: TensorDictBase, old: TensorDictBase) -> Ten
 def make_torchrl_env(num_envs: int = 8, device: str | torch.device = "cpu", *,
                      aircraft: AircraftParams | None = None,
                      opponents: Mapping[str, FixedPolicy] | None = None,
-                     compile: bool = False, seed: int = 0,
+                     compile_core: bool = False, seed: int = 0,
                      reset_options: Mapping[str, Any] | None = None,
                      **options: Any) -> Cz150TorchRLEnv:
     """Build the native batched env; ``options`` are :class:`EnvConfig` fields.
+
+    ``compile_core=True`` compiles the simulator step (:class:`Cz150TorchRLEnv`).
 
     Example:
         >>> env = make_torchrl_env(num_envs=8, uncertainty="adversarial")
@@ -296,5 +300,5 @@ def make_torchrl_env(num_envs: int = 8, device: str | torch.device = "cpu", *,
         config = env_config_from_dict(options)
     elif options:
         raise ValueError("pass either config= or EnvConfig fields, not both")
-    return Cz150TorchRLEnv(num_envs, config, aircraft, device, opponents, compile, seed,
-                           reset_options)
+    return Cz150TorchRLEnv(num_envs, config, aircraft, device, opponents,
+                           compile_core=compile_core, seed=seed, reset_options=reset_options)

@@ -116,7 +116,7 @@ class Trainer:
     def _make_env(self, seed: int) -> Cz150TorchRLEnv:
         cfg = self.cfg
         return Cz150TorchRLEnv(cfg.train.n_envs, cfg.env, cfg.aircraft, self.device,
-                               opponents=self.opponents, compile=cfg.train.compile_env,
+                               opponents=self.opponents, compile_core=cfg.train.compile_env,
                                seed=seed)
 
     def _start_collector(self) -> None:

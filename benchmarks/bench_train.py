@@ -1,0 +1,117 @@
+"""Seconds per RARL iteration at the paper's configuration, ours vs stable-baselines3.
+
+One RARL iteration = two phases, each collecting 8 envs x 2048 steps and running 10 epochs of
+minibatch-64 PPO updates (paper Table III). Our trainer is run for ``--iters`` iterations with the
+config of ``train.py`` (Hydra compose of ``conf/``, plus any overrides given on the command line);
+the last iteration is reported (the first one includes ``torch.compile`` warm-up), split into
+collection and update.
+
+When stable-baselines3 is installed (``pip install -e ".[bench]"``), SB3's PPO does the same work
+on the same physics: the aircraft side of ``cz150_rarl_v0`` as a single-agent Gymnasium env
+(:class:`cz150_marl.envs.gym_env.AircraftGymEnv`) with a frozen adversary MLP (64-64 tanh, the
+same size as ours, so both stacks pay for the opponent's inference), 8 envs in a DummyVecEnv,
+``n_steps=2048, batch_size=64, n_epochs=10``; one ``learn(16384)`` is timed and doubled (the
+two RARL phases cost the same).
+
+Usage:
+    python benchmarks/bench_train.py [--iters 2] [--no-sb3] [--json] [hydra overrides ...]
+    python benchmarks/bench_train.py train.compile_update=false       # eager update
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def ours(iters: int, overrides: list[str]) -> dict[str, float]:
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from cz150_marl.training.config import run_config_from_dict
+    from cz150_marl.training.rarl import Trainer
+
+    with initialize_config_dir(str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[f"train.n_iter={iters}", "logging.progress=false",
+                                           "logging.tensorboard=false", *overrides])
+    run_cfg = run_config_from_dict(OmegaConf.to_container(cfg, resolve=True))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        row = Trainer(run_cfg, tmp).run()
+        total = time.perf_counter() - t0
+    collect = sum(v for k, v in row.items() if k.endswith("/collect_s"))
+    update = sum(v for k, v in row.items() if k.endswith("/update_s"))
+    return {"collect_s": collect, "update_s": update, "iteration_s": collect + update,
+            "total_s": total, "frames": run_cfg.train.n_envs * run_cfg.ppo.n_steps}
+
+
+class _FrozenMLP:
+    """Random 64-64 tanh MLP: the frozen adversary of the SB3 run (numpy, float32)."""
+
+    def __init__(self, n_in: int, n_out: int, seed: int = 0) -> None:
+        rng = np.random.default_rng(seed)
+        sizes = [n_in, 64, 64, n_out]
+        self.w = [rng.normal(0, 1 / np.sqrt(a), (a, b)).astype(np.float32)
+                  for a, b in zip(sizes[:-1], sizes[1:], strict=True)]
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        h = obs
+        for w in self.w[:-1]:
+            h = np.tanh(h @ w)
+        return np.clip(h @ self.w[-1], -1.0, 1.0)
+
+
+def sb3(n_envs: int = 8, n_steps: int = 2048) -> float | None:
+    try:
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.vec_env import DummyVecEnv
+    except ImportError:
+        return None
+    from cz150_marl.envs.gym_env import AircraftGymEnv
+
+    venv = DummyVecEnv([lambda i=i: AircraftGymEnv(_FrozenMLP(19, 6, i),
+                                                   uncertainty="adversarial")
+                        for i in range(n_envs)])
+    venv.seed(0)
+    model = PPO(
+        "MlpPolicy", venv, n_steps=n_steps, batch_size=64, n_epochs=10, learning_rate=3e-4,
+        device="cpu", verbose=0, policy_kwargs={"net_arch": [64, 64]})
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=n_envs * n_steps)
+    return 2.0 * (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--iters", type=int, default=2, help="iterations of our trainer (last timed)")
+    ap.add_argument("--no-sb3", action="store_true", help="skip the SB3 comparison")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides for our trainer")
+    args = ap.parse_args()
+    res = ours(args.iters, args.overrides)
+    sb = None if args.no_sb3 else sb3()
+    out = {k: round(v, 3) for k, v in res.items() if k != "frames"}
+    out["sb3_iteration_s"] = None if sb is None else round(sb, 3)
+    out["ratio"] = None if sb is None else round(sb / res["iteration_s"], 3)
+    if args.json:
+        print(json.dumps(out))
+        return
+    print(f"RARL iteration at the paper config ({res['frames']} frames per phase, last of "
+          f"{args.iters} iterations)")
+    print(f"  ours: collect {res['collect_s']:.2f} s + update {res['update_s']:.2f} s = "
+          f"{res['iteration_s']:.2f} s")
+    if sb is None:
+        print("  SB3: not installed (pip install -e '.[bench]')" if not args.no_sb3 else "")
+    else:
+        print(f"  SB3 PPO, same work: {sb:.2f} s per iteration -> ours is {sb / res['iteration_s']:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
