@@ -116,6 +116,16 @@ def test_joblib_sweep_two_seeds(tmp_path: Path) -> None:
     assert a[0] != a[1]
 
 
+def test_slurm_launcher_config_with_submitit_local(tmp_path: Path) -> None:
+    """conf/hydra/launcher/slurm.yaml's code path (submitit), run by submitit's local executor."""
+    run_train("-m", "experiment=smoke", "train.n_iter=1", "seed=3", "hydra/launcher=slurm_local",
+              f"hydra.sweep.dir={tmp_path}", "logging.tensorboard=false", timeout=400)
+    runs = [p.parent.parent for p in tmp_path.rglob("policies/aircraft.pt")]
+    assert len(runs) == 1
+    assert yaml.safe_load((runs[0] / "config.yaml").read_text())["seed"] == 3
+    assert [int(r["iteration"]) for r in read_metrics(runs[0])] == [1]
+
+
 @pytest.mark.parametrize("override, key", [
     ("train.n_iter=-1", "train.n_iter"),
     ("ppo.minibatch_size=100000", "ppo.minibatch_size"),

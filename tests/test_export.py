@@ -1,0 +1,199 @@
+"""ONNX export (issue 7): parity, closed-loop flight through ONNX Runtime, checkpoint errors.
+
+A smoke run is trained once per module (``train.py experiment=smoke`` in a subprocess). The
+deploy parts skip with a clear reason when the ``deploy`` extra (onnx, onnxruntime, onnxscript)
+is absent; the checkpoint-error and normalisation tests need only the core install.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from cz150_marl import export as E
+
+ROOT = Path(__file__).resolve().parents[1]
+DEPLOY_REASON = "the 'deploy' extra is not installed: pip install 'cz150-marl[deploy]'"
+
+
+def _need_deploy() -> None:
+    for name in ("onnx", "onnxruntime", "onnxscript"):
+        pytest.importorskip(name, reason=DEPLOY_REASON)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("smoke_run")
+    cmd = [sys.executable, "train.py", "experiment=smoke", f"hydra.run.dir={out}",
+           "train.n_iter=1", "logging.tensorboard=false", "logging.progress=false"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
+    assert (out / "policies" / "aircraft.pt").is_file()
+    assert (out / "checkpoints" / "last.pt").is_file()
+    return out
+
+
+@pytest.fixture(scope="module")
+def exported(run_dir, tmp_path_factory):
+    _need_deploy()
+    out = tmp_path_factory.mktemp("export") / "policy.onnx"
+    rc = E.main([str(run_dir), "--out", str(out), "--pwm", "--n-parity", "2048"])
+    assert rc == 0
+    return out
+
+
+# ------------------------------------------------------------------- core install only
+def test_checkpoint_and_policy_file_give_the_same_policy(run_dir):
+    a = E.load_run(run_dir)  # policies/aircraft.pt
+    b = E.load_run(run_dir, "checkpoints/last.pt")
+    assert a.checkpoint.name == "aircraft.pt" and b.checkpoint.name == "last.pt"
+    x = torch.randn(16, 27).clamp(-1, 1)
+    with torch.no_grad():
+        assert torch.equal(a.aircraft.mean(x), b.aircraft.mean(x))
+    assert b.adversary is not None and a.config_hash == b.config_hash
+
+
+def test_flight_module_reproduces_the_environment(run_dir):
+    """In-graph normalisation == GameCore.observe; delta_cmd == GameCore.command."""
+    run = E.load_run(run_dir)
+    core = E.make_core(run.cfg)
+    module = E.FlightPolicy(run.aircraft, core, pwm=True)
+    state = core.initial_state(torch.arange(8), torch.zeros(8, dtype=torch.long))
+    for _ in range(5):
+        obs = core.observe(state)
+        raw = E.raw_observation(core, state, obs)
+        assert torch.equal(module.normalise(raw), obs["aircraft"])
+        with torch.no_grad():
+            a, offset, cmd, pwm = module(raw)
+            assert torch.equal(a, run.aircraft.mean(obs["aircraft"]))
+        ref = obs["cmd_ref"].double()
+        torch.testing.assert_close(cmd, core.command(state, a).double(), atol=2e-5, rtol=0)
+        torch.testing.assert_close(offset, cmd - ref, atol=1e-12, rtol=0)
+        from cz150_marl.physics.actuators import command_to_pwm
+
+        torch.testing.assert_close(pwm, command_to_pwm(cmd, run.cfg.aircraft), atol=1e-9,
+                                   rtol=0)
+        state, _ = core.step(state, a, torch.zeros(8, 6))
+
+
+def test_corrupted_checkpoint_names_the_file(run_dir, tmp_path, capsys):
+    bad = tmp_path / "corrupt.pt"
+    bad.write_bytes((run_dir / "checkpoints" / "last.pt").read_bytes()[:1000])
+    with pytest.raises(ValueError, match="corrupt.pt"):
+        E.load_run(run_dir, bad)
+    assert E.main([str(run_dir), "--checkpoint", str(bad), "--n-parity", "0"]) == 1
+    err = capsys.readouterr().err
+    assert str(bad) in err and "corrupted" in err
+    missing = tmp_path / "nope.pt"
+    with pytest.raises(ValueError, match="nope.pt"):
+        E.load_run(run_dir, missing)
+
+
+def test_mismatched_checkpoints_name_the_file(run_dir, tmp_path):
+    # the adversary's policy instead of the aircraft's
+    adv = run_dir / "policies" / "adversary.pt"
+    with pytest.raises(ValueError, match=r"adversary\.pt.*'adversary' policy"):
+        E.load_run(run_dir, adv)
+    blob = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)
+    # weights of other network sizes
+    wrong = dict(blob, actor={**blob["actor"], "aircraft": {
+        k: v[..., :32] if v.dim() else v for k, v in blob["actor"]["aircraft"].items()}})
+    path = tmp_path / "wrong_shapes.pt"
+    torch.save(wrong, path)
+    with pytest.raises(ValueError, match="wrong_shapes.pt.*do not match"):
+        E.load_run(run_dir, path)
+    # trained under another env configuration than the run's config.yaml
+    cfg = json.loads(json.dumps(blob["config"]))
+    cfg["env"]["action_half_range"] = [0.1, 0.1, 0.1, 10.0]
+    path = tmp_path / "other_env.pt"
+    torch.save(dict(blob, config=cfg), path)
+    with pytest.raises(ValueError, match="other_env.pt.*env.action_half_range"):
+        E.load_run(run_dir, path)
+    # not a checkpoint at all
+    path = tmp_path / "list.pt"
+    torch.save([1, 2, 3], path)
+    with pytest.raises(ValueError, match="list.pt"):
+        E.load_run(run_dir, path)
+
+
+def test_missing_deploy_extra_says_which_extra(monkeypatch, run_dir, capsys):
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)
+    with pytest.raises(ImportError, match=r"pip install 'cz150-marl\[deploy\]'"):
+        E.require_deploy()
+    assert E.main([str(run_dir), "--n-parity", "0"]) == 3
+    assert "cz150-marl[deploy]" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------- deploy parts
+def test_export_parity_and_sidecar(exported, run_dir):
+    side = json.loads(exported.with_suffix(".json").read_text())
+    par = side["parity"]
+    assert par["n"] == 2048 and par["tol"] == 1e-5
+    for key in ("onnx_vs_torch/action", "onnx_vs_torch/delta_cmd_offset",
+                "onnx_vs_torch/delta_cmd", "onnx_vs_torch/pwm", "onnx_vs_policy/action",
+                "normalise_vs_env/observation", "pwm_vs_bisection/pwm"):
+        assert par[key] <= 1e-5, (key, par[key])
+    names = [c["name"] for c in side["input"]["channels"]]
+    from cz150_marl.envs.core import AIRCRAFT_OBS_NAMES
+
+    assert names == list(AIRCRAFT_OBS_NAMES)
+    assert [o["name"] for o in side["outputs"]] == ["action", "delta_cmd_offset", "delta_cmd",
+                                                   "pwm"]
+    assert side["dt"] == 0.04 and len(side["trim_table"]["trims"]) == 21
+    assert side["source"]["config_hash"] == E.load_run(run_dir).config_hash
+    assert side["versions"]["onnxruntime"] and side["versions"]["torch"] == torch.__version__
+
+
+def test_parity_failure_is_loud(exported, run_dir):
+    run = E.load_run(run_dir)
+    core = E.make_core(run.cfg)
+    raw, env_obs, _ = E.collect_observations(run, 256)
+    net = E.load_run(run_dir).aircraft
+    with torch.no_grad():
+        net.mean[-1].bias.add_(1e-3)  # the PyTorch side no longer matches the ONNX file
+    module = E.FlightPolicy(net, core, pwm=True)
+    with pytest.raises(E.ParityError, match="parity check FAILED.*onnx_vs_torch/action"):
+        E.parity_check(exported, module, net, raw, env_obs)
+
+
+def test_fly_onnx_matches_torch(exported, capsys):
+    spec = importlib.util.spec_from_file_location("fly_onnx", ROOT / "examples" / "fly_onnx.py")
+    fly = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fly)
+    res = fly.main([str(exported), "--seed", "3", "--max-steps", "120", "--compare-torch"])
+    out = capsys.readouterr().out
+    assert "MPE" in out and "MaxPE" in out
+    onnx, ref = res["onnx"], res["torch"]
+    assert onnx["steps"] == ref["steps"] > 0
+    assert abs(onnx["mpe"] - ref["mpe"]) < 1e-3
+    assert abs(onnx["maxpe"] - ref["maxpe"]) < 1e-3
+
+
+def test_export_without_pwm(run_dir, tmp_path):
+    _need_deploy()
+    import onnx
+
+    out = tmp_path / "plain.onnx"
+    res = E.export(run_dir, out=out, pwm=False, n_parity=256, verbose=False)
+    model = onnx.load(str(out))
+    assert [o.name for o in model.graph.output] == ["action", "delta_cmd_offset", "delta_cmd"]
+    assert res["parity"]["onnx_vs_torch/delta_cmd"] <= 1e-5
+
+
+def test_cli_exit_codes(monkeypatch, capsys):
+    def fail(*args, **kwargs):
+        raise E.ParityError("parity check FAILED for x.onnx")
+
+    monkeypatch.setattr(E, "export", fail)
+    assert E.main(["somewhere"]) == 2
+    assert "parity check FAILED" in capsys.readouterr().err
+    monkeypatch.undo()
+    assert E.main(["/nonexistent/run", "--n-parity", "0"]) in (1, 3)
