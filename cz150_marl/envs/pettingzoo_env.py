@@ -213,7 +213,7 @@ class Cz150ParallelEnv(ParallelEnv):
     Version History
     ---------------
     * v0: initial version (SPEC sections 1-7).
-    """
+    """  # noqa: D413, D416 (Farama section layout: "Arguments" is not a Google "Args:" block)
 
     metadata = {
         "name": ENV_NAME,
@@ -465,7 +465,7 @@ def _rst_table(header: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
     rule = "  ".join("=" * w for w in widths)
 
     def line(cells: tuple[str, ...]) -> str:
-        return "  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()
+        return "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
 
     return "\n".join([rule, line(header), rule, *(line(r) for r in rows), rule])
 
@@ -496,8 +496,8 @@ def space_tables(config: EnvConfig | None = None, aircraft: AircraftParams | Non
 
     cfg, params = config or EnvConfig(), aircraft or AircraftParams()
     lo, hi = (t.tolist() for t in command_limits(params, torch.float64))
-    mid = [0.5 * (a + b) for a, b in zip(lo, hi)]
-    half = [0.5 * (b - a) for a, b in zip(lo, hi)]
+    mid = [0.5 * (a + b) for a, b in zip(lo, hi, strict=True)]
+    half = [0.5 * (b - a) for a, b in zip(lo, hi, strict=True)]
     ub = params.uncertainty
 
     def g(v: float) -> str:
@@ -519,8 +519,8 @@ def space_tables(config: EnvConfig | None = None, aircraft: AircraftParams | Non
     sched = [("kappa", "path curvature kappa_k at s_k", "1/m", "0", g(KAPPA_SCALE)),
              ("gamma", "flight-path angle gamma_k at s_k", "rad", "0", g(GAMMA_SCALE))]
     air_obs = track + cmd_ref + cmd_prev + margin + sched
-    dmid = [0.5 * (a + b) for a, b in zip(ub.delta_min, ub.delta_max)]
-    dhalf = [0.5 * (b - a) for a, b in zip(ub.delta_min, ub.delta_max)]
+    dmid = [0.5 * (a + b) for a, b in zip(ub.delta_min, ub.delta_max, strict=True)]
+    dhalf = [0.5 * (b - a) for a, b in zip(ub.delta_min, ub.delta_max, strict=True)]
     adv_obs = track + [(f"dC{c}", f"current Delta_C_{c}", "-", g(dmid[j]), g(dhalf[j]))
                        for j, c in enumerate(_DELTA_C)]
     assert tuple(r[0] for r in air_obs) == AIRCRAFT_OBS_NAMES
