@@ -111,6 +111,9 @@ class Trainer:
         self._episode_return = torch.zeros(cfg.train.n_envs)
         self._collector: Collector | None = None
         self._iter: Iterator | None = None
+        # metrics of the phases done in the current iteration (checkpointed with them, so a
+        # run killed between phases still logs a complete row for that iteration)
+        self._pending: dict[str, Any] = {}
 
     # ----------------------------------------------------------------- set-up
     def _make_env(self, seed: int) -> Cz150TorchRLEnv:
@@ -230,6 +233,7 @@ class Trainer:
             "critic": {g: m.state_dict() for g, m in self.critic.items()},
             "optim": {g: o.state_dict() for g, o in self.optim.items()},
             "rng": rng_state(),
+            "pending_metrics": dict(self._pending),
         }
 
     def save_checkpoint(self, numbered: bool = False) -> Path:
@@ -255,6 +259,7 @@ class Trainer:
             raise ValueError(f"{path}: checkpoint does not match this configuration "
                              f"({type(exc).__name__}: {exc})") from exc
         self.iteration, self.phase = int(blob["iteration"]), int(blob["phase"])
+        self._pending = dict(blob.get("pending_metrics", {}))
         set_rng_state(blob["rng"])
 
     def save_policies(self) -> None:
@@ -303,7 +308,7 @@ class Trainer:
                        dynamic_ncols=True)
         row: dict[str, Any] = {}
         self._start_collector()
-        pending: dict[str, Any] = {}
+        pending = self._pending
         try:
             while self.iteration < n_iter:
                 g = self.groups[self.phase]
@@ -326,7 +331,7 @@ class Trainer:
                     self.phase = 0
                     self.iteration += 1
                     row = {"iteration": self.iteration, **pending}
-                    pending = {}
+                    pending.clear()
                     self._log(row)
                     self.save_checkpoint(numbered=(self.iteration % self.cfg.train.save_every
                                                    == 0 or self.iteration == n_iter))
