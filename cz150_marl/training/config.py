@@ -70,6 +70,10 @@ class TrainConfig:
             iterations (``checkpoints/last.pt`` is rewritten after every phase).
         uic_controllers: path of the UIC controller set (``adversary_vs_uic``); empty = the
             shipped one.
+        num_threads: torch intra-op threads (``torch.set_num_threads``); 0 keeps torch's
+            default. 1 is fastest for the paper's small batches (8 envs, minibatch 64) and for
+            parallel sweeps: several threads on tiny tensors spin and oversubscribe the cores
+            (measured here: a minibatch update 4.7 ms with 1 thread, ~40 ms with 2 under load).
     """
 
     mode: str = "rarl"
@@ -80,6 +84,7 @@ class TrainConfig:
     compile_update: bool = True
     save_every: int = 10
     uic_controllers: str = ""
+    num_threads: int = 1
 
 
 @dataclass(frozen=True)
@@ -113,6 +118,9 @@ class RunConfig:
                            ("ppo.n_epochs", p.n_epochs)):
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{key} must be a positive integer, got {value!r}")
+        if not isinstance(t.num_threads, int) or t.num_threads < 0:
+            raise ValueError(f"train.num_threads must be a non-negative integer, "
+                             f"got {t.num_threads!r}")
         batch = t.n_envs * p.n_steps
         if p.minibatch_size > batch:
             raise ValueError(f"ppo.minibatch_size ({p.minibatch_size}) is larger than the batch "

@@ -67,6 +67,8 @@ class Trainer:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.ckpt_dir = self.run_dir / "checkpoints"
         self.device = torch.device(cfg.train.device)
+        if cfg.train.num_threads > 0:
+            torch.set_num_threads(cfg.train.num_threads)
         torch.manual_seed(cfg.seed)
         self.groups = cfg.trained_groups
         opponents = {}
@@ -163,7 +165,11 @@ class Trainer:
         p = self.cfg.ppo
         with torch.no_grad():
             self.gae[g](batch)
-        data = batch.reshape(-1)
+        # Only what ClipPPOLoss reads: indexing the full rollout (next states, infos, the other
+        # group) per minibatch would dominate the update.
+        keys = [(g, k) for k in ("observation", "action", "action_log_prob", "advantage",
+                                 "value_target", "state_value")]
+        data = batch.reshape(-1).select(*keys).contiguous()
         n = data.shape[0]
         mbs = p.minibatch_size
         n_mb = n // mbs
