@@ -24,7 +24,7 @@ sub-environment has its own seed (``seed + i``) and episode counter.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import torch
@@ -58,9 +58,10 @@ def _call_fixed(policy: FixedPolicy, obs: torch.Tensor, context: dict[str, torch
     return policy(obs)
 
 
-def info_from_out(out: Mapping[str, torch.Tensor], dtype: torch.dtype) -> dict[str, torch.Tensor]:
-    """Collect the ``INFO_KEYS`` entries of a core step output as float tensors."""
-    return {k: out[k].to(dtype) for k in INFO_KEYS}
+def info_from_out(out: Mapping[str, torch.Tensor], dtype: torch.dtype,
+                  keys: Sequence[str] = tuple(INFO_KEYS)) -> dict[str, torch.Tensor]:
+    """Collect the ``keys`` (default all ``INFO_KEYS``) of a core step output as float tensors."""
+    return {k: out[k].to(dtype) for k in keys}
 
 
 class Cz150TorchRLEnv(EnvBase):
@@ -75,6 +76,9 @@ class Cz150TorchRLEnv(EnvBase):
             its (N, obs_dim) observation to an (N, act_dim) action (with ``uses_context = True``
             it also receives a dict with the raw ``tracking_error``, ``cmd_ref``, ``kappa``,
             ``gamma`` and ``t``; an optional ``reset(mask)`` method is called at resets).
+        info_keys: the ``INFO_KEYS`` to return under (group, "info") (default all); fewer
+            keys make every TensorDict operation of a step cheaper (the trainer keeps only
+            ``path_error``).
         compile_core: compile the core step with ``torch.compile`` (named so because
             TorchRL's EnvBase takes ``compile=`` itself, to compile ``step_and_maybe_reset``
             with all its TensorDict plumbing -- slow to trace and full of graph breaks).
@@ -95,6 +99,7 @@ class Cz150TorchRLEnv(EnvBase):
         compile_core: bool = False,
         seed: int = 0,
         reset_options: Mapping[str, Any] | None = None,
+        info_keys: Sequence[str] | None = None,
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
@@ -110,6 +115,10 @@ class Cz150TorchRLEnv(EnvBase):
         if not self.groups:
             raise ValueError("every agent has a fixed policy: nothing left to act")
         self.reset_options = dict(reset_options or {})
+        self.info_keys = tuple(INFO_KEYS) if info_keys is None else tuple(info_keys)
+        unknown = set(self.info_keys) - set(INFO_KEYS)
+        if unknown:
+            raise ValueError(f"unknown info key(s) {sorted(unknown)}; known: {list(INFO_KEYS)}")
         n = self.batch_size[0]
         self._seeds = torch.arange(n, device=self.device) + int(seed)
         self._episodes = torch.full((n,), -1, dtype=torch.long, device=self.device)
@@ -124,7 +133,8 @@ class Cz150TorchRLEnv(EnvBase):
         for g in self.groups:
             od, ad = self.core.obs_dim[g], self.core.act_dim[g]
             info = Composite(
-                {k: Unbounded(shape=(n, 1, *s), dtype=dt, device=dev) for k, s in INFO_KEYS.items()},
+                {k: Unbounded(shape=(n, 1, *INFO_KEYS[k]), dtype=dt, device=dev)
+                 for k in self.info_keys},
                 shape=(n, 1),
             )
             obs[g] = Composite(
@@ -216,7 +226,7 @@ class Cz150TorchRLEnv(EnvBase):
                 pol.reset(mask)
         obs = self.core.observe(self._state)
         info = info_from_out({**self.core.zero_info(n), "path_error": obs["path_error"]},
-                             torch.float32)
+                             torch.float32, self.info_keys)
         zeros = torch.zeros(n, dtype=torch.bool, device=self.device)
         out = self._pack(obs, info, None, zeros, zeros)
         if self._last is not None and not bool(mask.all()):
@@ -256,7 +266,7 @@ class Cz150TorchRLEnv(EnvBase):
         self._state, out = self.core.step(self._state, actions["aircraft"],
                                           actions.get("adversary"))
         self._last_obs = out
-        info = info_from_out(out, torch.float32)
+        info = info_from_out(out, torch.float32, self.info_keys)
         td = self._pack(out, info, out["reward"], out["terminated"], out["truncated"])
         self._last = td
         return td
@@ -284,6 +294,7 @@ def make_torchrl_env(num_envs: int = 8, device: str | torch.device = "cpu", *,
                      opponents: Mapping[str, FixedPolicy] | None = None,
                      compile_core: bool = False, seed: int = 0,
                      reset_options: Mapping[str, Any] | None = None,
+                     info_keys: Sequence[str] | None = None,
                      **options: Any) -> Cz150TorchRLEnv:
     """Build the native batched env; ``options`` are :class:`EnvConfig` fields.
 
@@ -301,4 +312,5 @@ def make_torchrl_env(num_envs: int = 8, device: str | torch.device = "cpu", *,
     elif options:
         raise ValueError("pass either config= or EnvConfig fields, not both")
     return Cz150TorchRLEnv(num_envs, config, aircraft, device, opponents,
-                           compile_core=compile_core, seed=seed, reset_options=reset_options)
+                           compile_core=compile_core, seed=seed, reset_options=reset_options,
+                           info_keys=info_keys)

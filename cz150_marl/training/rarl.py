@@ -122,7 +122,7 @@ class Trainer:
         cfg = self.cfg
         return Cz150TorchRLEnv(cfg.train.n_envs, cfg.env, cfg.aircraft, self.device,
                                opponents=self.opponents, compile_core=cfg.train.compile_env,
-                               seed=seed)
+                               seed=seed, info_keys=("path_error",))
 
     def _start_collector(self) -> None:
         """(Re)build the collector; the env is re-seeded from the current iteration."""

@@ -212,3 +212,12 @@ def test_unknown_opponent_rejected():
 def test_config_and_fields_are_exclusive():
     with pytest.raises(ValueError, match="not both"):
         make_torchrl_env(2, config=EnvConfig(), uncertainty="none")
+
+
+def test_info_keys_subset_and_unknown_key() -> None:
+    env = make_torchrl_env(num_envs=3, info_keys=("path_error",))
+    check_env_specs(env)
+    td = env.rand_step(env.reset())
+    assert set(td["next", "aircraft", "info"].keys()) == {"path_error"}
+    with pytest.raises(ValueError, match="unknown info key"):
+        make_torchrl_env(num_envs=2, info_keys=("bogus",))
