@@ -110,7 +110,8 @@ def main() -> None:
     if sb is None:
         print("  SB3: not installed (pip install -e '.[bench]')" if not args.no_sb3 else "")
     else:
-        print(f"  SB3 PPO, same work: {sb:.2f} s per iteration -> ours is {sb / res['iteration_s']:.2f}x")
+        ratio = sb / res["iteration_s"]
+        print(f"  SB3 PPO, same work: {sb:.2f} s per iteration -> ours is {ratio:.2f}x faster")
 
 
 if __name__ == "__main__":

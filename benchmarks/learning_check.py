@@ -4,8 +4,14 @@ Trains a short run with ``train.py`` (default: ``experiment=fast train.n_iter=40
 other Hydra overrides after ``--``), then evaluates its final aircraft policy and the zero-action
 controller (reference inputs delta_cmd_ref only) on the same ``--trials`` trials under
 stochastic uncertainty with full disturbances (common random numbers), and prints both mean
-path errors, failure rates and the verdict: the trained policy's mean MPE must be clearly
-(``--margin``, default 25 %) below the zero-action controller's.
+path errors, failure rates and the verdict.
+
+The zero-action controller departs within a few seconds (about 90 of ~1000 steps), so its raw
+MPE is an average over a short, still-close-to-the-path life and rewards failing early. The
+bar therefore uses the *full-episode* MPE: a trial that terminates early counts the termination
+threshold (``env.termination.max_path_error``, 50 m) for each of its remaining nominal steps.
+The trained policy passes when its mean full-episode MPE is clearly (``--margin``, default 25 %)
+below the zero-action controller's. Raw MPE and failure rates are printed too.
 
 Usage:
     python benchmarks/learning_check.py [--run-dir DIR] [--trials 200] [--json] [-- overrides]
@@ -38,12 +44,17 @@ def evaluate(run_dir: Path, trials: int, seed: int) -> dict[str, dict[str, float
     policy, iteration, path = load_group_policy(run_dir, "final", "aircraft", cfg=cfg)
     core = make_core(cfg.env, "stochastic", cfg.aircraft)
     seeds = trial_seeds(trials, seed)
+    limit = cfg.env.termination.max_path_error
     out = {}
     for name, pol in (("trained", policy), ("zero", ZeroPolicy())):
         res = run_trials(core, pol, seeds, batch_size=min(trials, 500))
-        out[name] = {"mpe_mean": float(np.mean(res["mpe"])),
-                     "mpe_median": float(np.median(res["mpe"])),
-                     "failure_rate": float(np.mean(res["failed"]))}
+        steps, nominal = res["steps"].astype(float), res["nominal_steps"].astype(float)
+        full = (res["mpe"] * steps + limit * np.maximum(nominal - steps, 0.0)) / nominal
+        out[name] = {"full_mpe_mean": float(np.mean(full)),
+                     "mpe_mean": float(np.mean(res["mpe"])),
+                     "maxpe_mean": float(np.mean(res["maxpe"])),
+                     "failure_rate": float(np.mean(res["failed"])),
+                     "steps_mean": float(np.mean(steps))}
     out["trained"]["iteration"] = iteration
     return out
 
@@ -67,7 +78,7 @@ def main() -> None:
     train_s = time.perf_counter() - t0
     res = evaluate(run_dir, args.trials, args.seed)
     tr, zero = res["trained"], res["zero"]
-    ok = tr["mpe_mean"] < (1.0 - args.margin) * zero["mpe_mean"]
+    ok = tr["full_mpe_mean"] < (1.0 - args.margin) * zero["full_mpe_mean"]
     summary = {"run_dir": str(run_dir), "overrides": overrides, "train_s": round(train_s, 1),
                "trials": args.trials, "trained": tr, "zero": zero, "passed": ok}
     if args.json:
@@ -76,8 +87,9 @@ def main() -> None:
         print(f"run {run_dir} ({' '.join(overrides)}), trained in {train_s:.0f} s")
         print(f"stochastic uncertainty, {args.trials} trials (common random numbers):")
         for name, r in res.items():
-            print(f"  {name:8s} mean MPE {r['mpe_mean']:7.2f} m  median {r['mpe_median']:7.2f} m"
-                  f"  failures {100 * r['failure_rate']:5.1f} %")
+            print(f"  {name:8s} full-episode MPE {r['full_mpe_mean']:6.2f} m   raw MPE "
+                  f"{r['mpe_mean']:6.2f} m   MaxPE {r['maxpe_mean']:6.2f} m   failures "
+                  f"{100 * r['failure_rate']:5.1f} %   steps flown {r['steps_mean']:6.0f}")
         print("PASS" if ok else "FAIL", f"(needs trained < {1 - args.margin:.2f} x zero)")
     sys.exit(0 if ok else 1)
 

@@ -15,7 +15,8 @@ def _as_tensor(name: str, value, dtype: torch.dtype) -> torch.Tensor:
     if isinstance(value, torch.Tensor):
         t = value.to(dtype)
     else:
-        t = torch.tensor(np.array(value, dtype=np.float64), dtype=dtype)  # copy: input may be read-only
+        # a copy: the input may be a read-only array (e.g. Trim.state)
+        t = torch.tensor(np.array(value, dtype=np.float64), dtype=dtype)
     if not torch.isfinite(t).all():
         raise ValueError(f"{name} contains non-finite values")
     return t

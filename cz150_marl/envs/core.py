@@ -37,7 +37,7 @@ from cz150_marl.aircraft import AircraftParams
 from cz150_marl.disturbances import DrydenModel, sample_wind
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.paths import PathBank, default_patterns
-from cz150_marl.physics import command_limits, loads, relative_velocity, rk4_step
+from cz150_marl.physics import command_limits, loads, rk4_step
 from cz150_marl.physics import state as S
 from cz150_marl.uncertainty import UncertaintyProcess
 

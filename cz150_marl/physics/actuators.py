@@ -44,7 +44,8 @@ def command_limits(
     return lo.to(dtype=dtype, device=device), hi.to(dtype=dtype, device=device)
 
 
-def command_to_pwm(delta_cmd: torch.Tensor, params: AircraftParams, iters: int = 60) -> torch.Tensor:
+def command_to_pwm(delta_cmd: torch.Tensor, params: AircraftParams, iters: int = 60
+                   ) -> torch.Tensor:
     """Invert the PWM maps: commands (..., 4) -> PWM (..., 4), inside the PWM limits.
 
     Commands outside [delta_min, delta_max] map to the nearest PWM limit. The surface maps are

@@ -68,7 +68,8 @@ class GaussianPolicyNet(nn.Module):
 def make_actor(group: str, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (64, 64),
                log_std_init: float = 0.0) -> ProbabilisticActor:
     """Stochastic actor reading (group, "observation") and writing (group, "action") and
-    (group, "action_log_prob")."""
+    (group, "action_log_prob").
+    """
     net = TensorDictModule(
         GaussianPolicyNet(obs_dim, act_dim, hidden, log_std_init),
         in_keys=[(group, "observation")],

@@ -331,7 +331,8 @@ class Trainer:
                 pending[f"time/{g}/env_steps_per_s"] = frames / max(t1 - t0, 1e-9)
                 self.phase += 1
                 if bar is not None:
-                    bar.set_postfix(phase=g, path_err=f"{pending[f'rollout/{g}/path_error_mean']:.2f}",
+                    err = pending[f"rollout/{g}/path_error_mean"]
+                    bar.set_postfix(phase=g, path_err=f"{err:.2f}",
                                     sps=f"{frames / max(t1 - t0, 1e-9):,.0f}")
                 if self.phase == len(self.groups):
                     self.phase = 0

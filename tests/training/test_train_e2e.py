@@ -13,11 +13,10 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
+from _train_utils import REPO, run_train
 
 from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.models import load_policy
-
-from _train_utils import REPO, run_train
 
 
 def read_metrics(run_dir: Path) -> list[dict[str, str]]:

@@ -41,14 +41,14 @@ def test_update_touches_only_its_group(tmp_path) -> None:
     tr.ppo_update("aircraft", batch)
     after_frozen = params(tr.actor["adversary"]) + params(tr.critic["adversary"])
     after_moving = params(tr.actor["aircraft"]) + params(tr.critic["aircraft"])
-    assert all(torch.equal(a, b) for a, b in zip(frozen, after_frozen))
-    assert any(not torch.equal(a, b) for a, b in zip(moving, after_moving))
+    assert all(torch.equal(a, b) for a, b in zip(frozen, after_frozen, strict=True))
+    assert any(not torch.equal(a, b) for a, b in zip(moving, after_moving, strict=True))
     # and the other way round
     batch = collect(tr)
     frozen = params(tr.actor["aircraft"]) + params(tr.critic["aircraft"])
     tr.ppo_update("adversary", batch)
-    assert all(torch.equal(a, b) for a, b in
-               zip(frozen, params(tr.actor["aircraft"]) + params(tr.critic["aircraft"])))
+    after = params(tr.actor["aircraft"]) + params(tr.critic["aircraft"])
+    assert all(torch.equal(a, b) for a, b in zip(frozen, after, strict=True))
 
 
 def test_gae_writes_only_its_group(tmp_path) -> None:
@@ -87,7 +87,7 @@ def test_checkpoint_round_trip(tmp_path) -> None:
     tr2.load_checkpoint(path)
     assert (tr2.iteration, tr2.phase) == (3, 1)
     for g in ("aircraft", "adversary"):
-        for a, b in zip(tr.actor[g].parameters(), tr2.actor[g].parameters()):
+        for a, b in zip(tr.actor[g].parameters(), tr2.actor[g].parameters(), strict=True):
             assert torch.equal(a, b)
 
 
