@@ -1,0 +1,325 @@
+"""The whole evaluation (``evaluate.py``): controllers x conditions x trials -> raw results,
+tables, figures and a summary.
+
+Output directory layout::
+
+    trials.csv                raw results, one row per controller x condition x trial
+    controllers.csv           the controllers (method, N_iter, seed, run dir, weights file)
+    evaluation.json           config, adversary used, timings, warnings, file list
+    tables/{per_policy,per_method,rl_vs_uic}.{csv,md,tex}
+    figures/distributions_<condition>.png, rl_vs_uic.png,
+            example_states.png, example_delta_c.png
+    example_episode.npz       histories of the example episode (per controller)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import platform
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from cz150_marl.evaluation.adversary import AdversaryInfo, resolve_adversary
+from cz150_marl.evaluation.config import EvalConfig
+from cz150_marl.evaluation.metrics import METRIC_COLUMNS
+from cz150_marl.evaluation.policies import (
+    Controller,
+    baseline_controller,
+    controller_from_run,
+    discover_runs,
+    load_run_config,
+    unique_names,
+)
+from cz150_marl.evaluation.tables import (
+    per_method_table,
+    per_policy_table,
+    rl_vs_uic_table,
+    write_trials,
+)
+from cz150_marl.evaluation.trials import (
+    make_core,
+    record_episode,
+    run_trials,
+    trial_patterns,
+    trial_seeds,
+)
+
+__all__ = ["evaluate", "TRIAL_COLUMNS", "collect_controllers"]
+
+#: Columns of ``trials.csv``.
+TRIAL_COLUMNS = ("controller", "method", "group", "kind", "n_iter", "run_seed", "condition",
+                 "adversary", "trial", "trial_seed", "pattern", "kappa", "gamma", "wind_n",
+                 "wind_e", "wind_d", "wind_speed", "wind_heading_deg", "delay",
+                 "nominal_steps", *METRIC_COLUMNS)
+
+
+def _env_diff(a: Any, b: Any) -> list[str]:
+    da, db = dataclasses.asdict(a), dataclasses.asdict(b)
+    return sorted(k for k in da if k != "uncertainty" and da[k] != db.get(k))
+
+
+def collect_controllers(cfg: EvalConfig, device: torch.device
+                        ) -> tuple[list[Controller], list[Path], list[str]]:
+    """Controllers from the input runs + baselines; adversary runs among the inputs; warnings."""
+    notes: list[str] = []
+    runs = discover_runs(cfg.runs) if cfg.runs else []
+    controllers: list[Controller] = []
+    adversary_runs: list[Path] = []
+    for r in runs:
+        mode = load_run_config(r).train.mode
+        if mode == "adversary_vs_uic":
+            adversary_runs.append(r)
+            continue
+        c = controller_from_run(r, cfg.checkpoint, device)
+        diff = _env_diff(c.info["env"], cfg.env)
+        if diff:
+            notes.append(f"{r}: trained with env settings {diff} differing from the "
+                         "evaluation env")
+        controllers.append(c)
+    controllers += [baseline_controller(b) for b in cfg.baselines]
+    if not controllers:
+        raise ValueError("no controllers to evaluate (only adversary runs among the inputs)")
+    unique_names(controllers)
+    for c in controllers:  # fail before any trial runs if a controller cannot be built
+        c.factory(1, cfg.env, cfg.aircraft, device)
+    return controllers, runs, notes
+
+
+def _pick_example(cfg: EvalConfig, controllers: list[Controller], rows: list[dict[str, Any]],
+                  condition: str) -> list[Controller]:
+    if cfg.example.controllers:
+        want = set(cfg.example.controllers)
+        chosen = [c for c in controllers if c.name in want or c.group in want]
+        if not chosen:
+            raise ValueError(f"example.controllers={list(want)} match none of "
+                             f"{[c.name for c in controllers]}")
+        return chosen
+    cond = condition if condition in cfg.conditions else cfg.conditions[0]
+    rl = [c for c in controllers if c.kind == "rl"]
+    chosen = []
+    if rl:
+        def mpe(c: Controller) -> float:
+            v = [r["mpe"] for r in rows if r["controller"] == c.name and r["condition"] == cond]
+            m = float(np.nanmean(v)) if v else math.inf
+            return m if math.isfinite(m) else math.inf
+
+        chosen.append(min(rl, key=mpe))
+    base = [c for c in controllers if c.kind != "rl"]
+    chosen += [c for c in base if c.kind != "zero"] or ([] if rl else base)
+    return chosen
+
+
+def evaluate(cfg: EvalConfig, out_dir: str | Path) -> dict[str, Any]:
+    """Run the evaluation described by cfg into out_dir; returns the summary record."""
+    out = Path(out_dir)
+    (out / "tables").mkdir(parents=True, exist_ok=True)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    device = torch.device(cfg.device)
+    controllers, runs, notes = collect_controllers(cfg, device)
+    adversary: AdversaryInfo | None = None
+    example_condition = cfg.example.condition
+    if cfg.needs_adversary:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                adversary = resolve_adversary(cfg.adversary, runs, device)
+            except ValueError as exc:
+                if "adversarial" in cfg.conditions:
+                    raise
+                # only the example wanted the adversary: fly it under the first condition
+                example_condition = cfg.conditions[0]
+                notes.append(f"example episode flown under {example_condition}: {exc}")
+        notes += [str(w.message) for w in caught]
+    n = cfg.n_trials
+    seeds = trial_seeds(n, cfg.base_seed)
+    total = len(controllers) * len(cfg.conditions) * n
+    bar = None
+    if cfg.progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total, desc="evaluate", unit="trial", dynamic_ncols=True)
+    rows: list[dict[str, Any]] = []
+    timing: list[dict[str, Any]] = []
+    t_start = time.perf_counter()
+    try:
+        for cond in cfg.conditions:
+            t0 = time.perf_counter()
+            core = make_core(cfg.env, cond, cfg.aircraft, device, cfg.compile)
+            patterns = trial_patterns(core, n, cfg.patterns)
+            b = min(cfg.batch_size, n)
+            _warm_up(core, b)
+            build_s = time.perf_counter() - t0
+            adv_policy = adversary.policy if (adversary and cond == "adversarial") else None
+            for c in controllers:
+                if bar is not None:
+                    bar.set_postfix_str(f"{c.name} | {cond}")
+                policy = c.factory(b, core.cfg, cfg.aircraft, device)
+                t1 = time.perf_counter()
+                res = run_trials(core, policy, seeds, adversary=adv_policy, patterns=patterns,
+                                 batch_size=b, on_done=bar.update if bar is not None else None)
+                dt = time.perf_counter() - t1
+                timing.append({"controller": c.name, "condition": cond, "trials": n,
+                               "seconds": dt, "build_and_compile_s": build_s,
+                               "trials_per_s": n / dt})
+                adv_label = adversary.label if adv_policy is not None else ""
+                meta = {"controller": c.name, "method": c.method, "group": c.group,
+                        "kind": c.kind, "n_iter": "" if c.n_iter is None else c.n_iter,
+                        "run_seed": "" if c.seed is None else c.seed, "condition": cond,
+                        "adversary": adv_label}
+                for i in range(n):
+                    row = dict(meta)
+                    for k, v in res.items():
+                        row["trial_seed" if k == "seed" else k] = v[i].item() \
+                            if hasattr(v[i], "item") else v[i]
+                    rows.append(row)
+    finally:
+        if bar is not None:
+            bar.close()
+    eval_s = time.perf_counter() - t_start
+
+    write_trials(out / "trials.csv", rows, TRIAL_COLUMNS)
+    _write_controllers(out / "controllers.csv", controllers)
+    adv_note = []
+    if adversary is not None:
+        adv_note = [f"Adversarial condition: evaluation adversary {adversary.run_dir} "
+                    f"(iteration {adversary.iteration}, train.mode={adversary.train_mode})."]
+    files = []
+    tables = [per_policy_table(rows, cfg.conditions, adv_note),
+              per_method_table(rows, cfg.conditions, adv_note),
+              rl_vs_uic_table(rows, cfg.conditions, adv_note)]
+    for t in tables:
+        files += t.write(out / "tables")
+
+    example: dict[str, Any] = {}
+    if cfg.figures or cfg.example.enabled:
+        (out / "figures").mkdir(exist_ok=True)
+    if cfg.figures:
+        from cz150_marl.evaluation import figures as F
+
+        for cond in cfg.conditions:
+            files.append(F.distribution_figure(rows, cond, out / "figures" /
+                                               f"distributions_{cond}.png"))
+        files.append(F.rl_vs_uic_figure(rows, cfg.conditions, out / "figures" / "rl_vs_uic.png"))
+    if cfg.example.enabled:
+        example, ex_files = _example(cfg, controllers, rows, adversary, device, out,
+                                     example_condition)
+        files += ex_files
+
+    record = {
+        "config": _jsonable(cfg.to_dict()),
+        "controllers": [c.row() for c in controllers],
+        "adversary": adversary.record() if adversary else None,
+        "conditions": list(cfg.conditions), "n_trials": n, "base_seed": cfg.base_seed,
+        "timing": timing, "total_s": eval_s, "example": example, "warnings": notes,
+        "files": [str(Path(f).relative_to(out)) for f in files]
+        + ["trials.csv", "controllers.csv", "evaluation.json"],
+        "platform": {"torch": torch.__version__, "python": platform.python_version(),
+                     "threads": torch.get_num_threads(), "device": str(device)},
+        "summary": [r for r in tables[1].rows],
+    }
+    (out / "evaluation.json").write_text(json.dumps(_jsonable(record), indent=2))
+    print(_summary(record, tables[1], out))
+    return record
+
+
+def _warm_up(core: Any, b: int) -> None:
+    """One step on a throw-away batch so that compilation is not timed with the trials."""
+    seeds = torch.arange(b, device=core.device)
+    st = core.initial_state(seeds, torch.zeros_like(seeds))
+    act = torch.zeros(b, 4, dtype=core.dtype, device=core.device)
+    adv = torch.zeros(b, 6, dtype=core.dtype, device=core.device)
+    with torch.no_grad():
+        core.step(st, act, adv)
+
+
+def _example(cfg: EvalConfig, controllers: list[Controller], rows: list[dict[str, Any]],
+             adversary: AdversaryInfo | None, device: torch.device, out: Path,
+             condition: str) -> tuple[dict[str, Any], list[Path]]:
+    from cz150_marl.evaluation import figures as F
+
+    ex = cfg.example
+    chosen = _pick_example(cfg, controllers, rows, condition)
+    core = make_core(cfg.env, condition, cfg.aircraft, device, compile=False)
+    seed = cfg.base_seed + ex.trial
+    adv = adversary.policy if condition == "adversarial" and adversary else None
+    records = {}
+    for c in chosen:
+        records[c.name] = record_episode(core, c.factory(1, core.cfg, cfg.aircraft, device),
+                                         seed, tuple(ex.pattern), adversary=adv)
+    arrays = {}
+    for name, rec in records.items():
+        for f in dataclasses.fields(rec):
+            v = getattr(rec, f.name)
+            if isinstance(v, np.ndarray):
+                arrays[f"{name}/{f.name}"] = v
+    np.savez_compressed(out / "example_episode.npz", **arrays)
+    files = [out / "example_episode.npz"]
+    if cfg.figures:
+        files.append(F.example_states_figure(records, out / "figures" / "example_states.png"))
+        files.append(F.example_delta_c_figure(records, out / "figures" / "example_delta_c.png"))
+    info = {"pattern": list(ex.pattern), "condition": condition, "seed": seed,
+            "controllers": list(records),
+            "adversary": adversary.label if adv is not None else "",
+            "episodes": {n: {"steps": int(r.action.shape[0]), "terminated": r.terminated,
+                             "mpe": float(np.mean(r.path_error[1:])),
+                             "maxpe": float(np.max(r.path_error[1:]))}
+                         for n, r in records.items()}}
+    return info, files
+
+
+def _write_controllers(path: Path, controllers: list[Controller]) -> None:
+    import csv
+
+    with open(path, "w", newline="") as fh:
+        rows = [c.row() for c in controllers]
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _summary(record: dict[str, Any], per_method: Any, out: Path) -> str:
+    lines = ["", "=" * 78, f"Evaluation: {record['n_trials']} trials per controller and "
+             f"condition ({', '.join(record['conditions'])}) -> {out}"]
+    adv = record["adversary"]
+    if adv:
+        lines.append(f"adversary: {adv['run_dir']} (iteration {adv['iteration']}, "
+                     f"train.mode={adv['train_mode']}, {adv['source']})")
+    lines.append(f"{'method':<28}{'condition':<13}{'MPE':>8}{'MaxPE':>8}{'effort':>9}"
+                 f"{'failed':>9}")
+    for r in per_method.rows:
+        lines.append(f"{r['group'][:27]:<28}{r['condition']:<13}{r['mpe_mean']:>8.2f}"
+                     f"{r['maxpe_mean']:>8.2f}{r['effort_mean']:>9.2f}"
+                     f"{100 * r['failure_rate']:>8.1f}%")
+    for t in record["timing"]:
+        lines.append(f"time {t['controller']} / {t['condition']}: {t['seconds']:.1f} s "
+                     f"for {t['trials']} trials (+{t['build_and_compile_s']:.1f} s env build "
+                     f"and compile per condition)")
+    for w in record["warnings"]:
+        lines.append(f"warning: {w}")
+    lines.append("=" * 78)
+    return "\n".join(lines)

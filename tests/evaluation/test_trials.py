@@ -1,0 +1,199 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from cz150_marl.envs.config import EnvConfig
+from cz150_marl.evaluation.adversary import resolve_adversary
+from cz150_marl.evaluation.config import AdversaryConfig, eval_config_from_dict
+from cz150_marl.evaluation.policies import (
+    ZeroPolicy,
+    baseline_controller,
+    controller_from_run,
+    discover_runs,
+    load_group_policy,
+)
+from cz150_marl.evaluation.trials import (
+    exogenous,
+    make_core,
+    record_episode,
+    run_trials,
+    trial_seeds,
+)
+
+EXO = ("trial", "seed", "pattern", "kappa", "gamma", "wind_n", "wind_e", "wind_d", "delay",
+       "nominal_steps")
+
+
+class ConstantPolicy:
+    def __init__(self, value):
+        self.value = torch.tensor(value, dtype=torch.float32)
+
+    def __call__(self, obs):
+        return self.value.expand(obs.shape[0], 4)
+
+
+def test_common_random_numbers_two_controllers():
+    core = make_core(EnvConfig(), "stochastic")
+    seeds = trial_seeds(6, 500)
+    a = run_trials(core, ZeroPolicy(), seeds, batch_size=6)
+    b = run_trials(core, ConstantPolicy([0.5, -0.4, 0.3, 0.5]), seeds, batch_size=4)
+    for k in EXO:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert len(set(a["pattern"].tolist())) > 1  # patterns vary between trials
+    assert not np.allclose(a["effort"], b["effort"])  # ... and the controllers differ
+
+
+def test_turbulence_noise_and_stochastic_delta_c_are_common():
+    core = make_core(EnvConfig(), "stochastic")
+    seeds = torch.arange(4) + 77
+    s1 = core.initial_state(seeds, torch.zeros_like(seeds))
+    s2 = {k: v.clone() for k, v in s1.items()}
+    for _ in range(15):
+        s1, o1 = core.step(s1, torch.zeros(4, 4))
+        s2, o2 = core.step(s2, torch.full((4, 4), 0.7))
+        torch.testing.assert_close(s1["turb"], s2["turb"], rtol=0, atol=0)
+        torch.testing.assert_close(s1["delta_c"], s2["delta_c"], rtol=0, atol=0)
+        torch.testing.assert_close(s1["wind"], s2["wind"], rtol=0, atol=0)
+    assert not torch.allclose(s1["x"], s2["x"])
+
+
+def test_trial_results_do_not_depend_on_slots():
+    core = make_core(EnvConfig(), "stochastic")
+    seeds = trial_seeds(7, 123)
+    pol = ConstantPolicy([0.2, 0.1, 0.0, 0.1])
+    full = run_trials(core, pol, seeds, batch_size=7)
+    slots = run_trials(core, pol, seeds, batch_size=2)
+    np.testing.assert_array_equal(full["steps"], slots["steps"])
+    np.testing.assert_array_equal(full["failed"], slots["failed"])
+    for k in ("mpe", "maxpe", "effort", "sat_any"):
+        np.testing.assert_allclose(full[k], slots[k], rtol=1e-4, atol=1e-5, err_msg=k)
+    # trial k really is seed base + k, episode 0
+    st = core.initial_state(seeds, torch.zeros_like(seeds))
+    np.testing.assert_array_equal(exogenous(core, st)["pattern"], full["pattern"])
+
+
+def test_cycle_patterns_and_truncation_lengths():
+    from cz150_marl.evaluation.trials import trial_patterns
+
+    core = make_core(EnvConfig.quiet(), "none")
+    pats = trial_patterns(core, 3, "cycle")
+    res = run_trials(core, ZeroPolicy(), trial_seeds(3, 0), patterns=pats, batch_size=3)
+    np.testing.assert_array_equal(res["pattern"], [0, 1, 2])
+    assert np.all(res["steps"] <= res["nominal_steps"])
+    assert np.all(res["steps"][~res["failed"]] == res["nominal_steps"][~res["failed"]])
+
+
+def test_load_run_policies_and_checkpoints(smoke_run):
+    c = controller_from_run(smoke_run)
+    assert (c.method, c.kind, c.n_iter, c.seed) == ("Adversarial", "rl", 2, 0)
+    obs = torch.rand(5, 27) * 2 - 1
+    final = c.factory(5, None, None, "cpu")(obs)
+    for ck in ("last", "iter_0002", "2"):
+        other = controller_from_run(smoke_run, ck).factory(5, None, None, "cpu")(obs)
+        torch.testing.assert_close(final, other)
+    adv, it, path = load_group_policy(smoke_run, "last", "adversary")
+    assert adv(torch.zeros(3, 19)).shape == (3, 6) and it == 2
+    with pytest.raises(ValueError, match="iter_0099"):
+        controller_from_run(smoke_run, "iter_0099")
+
+
+def test_discover_runs_in_multirun_folder(tmp_path, smoke_run):
+    for name in ("train=rarl,seed=0", "train=rarl,seed=1"):
+        d = tmp_path / "multirun" / name
+        (d / "policies").mkdir(parents=True)
+        (d / "config.yaml").write_text((smoke_run / "config.yaml").read_text())
+        (d / ".hydra").mkdir()
+        (d / ".hydra" / "config.yaml").write_text("x: 1\n")
+    (tmp_path / "multirun" / "multirun.yaml").write_text("x: 1\n")
+    runs = discover_runs([tmp_path / "multirun"])
+    assert [r.name for r in runs] == ["train=rarl,seed=0", "train=rarl,seed=1"]
+    assert discover_runs([smoke_run]) == [smoke_run.resolve()]
+    with pytest.raises(ValueError, match="no run directory"):
+        discover_runs([tmp_path / "multirun" / "train=rarl,seed=0" / ".hydra"])
+
+
+def test_missing_adversary_names_the_command(tmp_path):
+    cfg = AdversaryConfig(search=(str(tmp_path / "nothing"),))
+    with pytest.raises(ValueError, match="train=adversary_vs_uic"):
+        resolve_adversary(cfg, [])
+
+
+def test_explicit_non_uic_adversary_is_recorded(smoke_run):
+    with pytest.warns(UserWarning, match="not against UIC"):
+        info = resolve_adversary(AdversaryConfig(run=str(smoke_run)), [])
+    rec = info.record()
+    assert rec["train_mode"] == "rarl" and not rec["trained_against_uic"]
+    assert rec["source"] == "config" and rec["file"].endswith("adversary.pt")
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="unknown evaluation config key"):
+        eval_config_from_dict({"n_trails": 3})
+    with pytest.raises(ValueError, match="unknown condition"):
+        eval_config_from_dict({"conditions": ["windy"]})
+    cfg = eval_config_from_dict({"runs": "/some/run", "baselines": ["zero"]})
+    assert cfg.runs == ("/some/run",) and cfg.n_trials == 1000
+
+
+def test_example_episode_records_histories():
+    core = make_core(EnvConfig(), "stochastic")
+    rec = record_episode(core, ZeroPolicy(), 3, (0.02, 0.21))
+    t = rec.action.shape[0]
+    assert rec.x.shape == (t + 1, 16) and rec.delta_c.shape == (t + 1, 6)
+    assert rec.cmd.shape == (t, 4) and rec.path.shape[1] == 3 and rec.pattern == (0.02, 0.21)
+    assert np.all(rec.delta_c <= rec.dc_max + 1e-6) and np.all(rec.delta_c >= rec.dc_min - 1e-6)
+
+
+def test_uic_baseline_if_available():
+    pytest.importorskip("cz150_marl.baselines.uic")
+    core = make_core(EnvConfig(), "stochastic")
+    c = baseline_controller("uic")
+    try:
+        pol = c.factory(2, core.cfg, core.params, core.device)
+    except ValueError as exc:  # the module exists but its controller set is not built (yet)
+        if "not found" not in str(exc):
+            raise
+        pytest.skip(f"UIC controller set not available: {exc}")
+    res = run_trials(core, pol, trial_seeds(2, 0), batch_size=2)
+    assert np.all(np.isfinite(res["mpe"])) and res["mpe"].shape == (2,)
+
+
+def _fake_adversary_run(smoke_run, folder):
+    import shutil
+
+    d = folder / "train=adversary_vs_uic"
+    (d / "policies").mkdir(parents=True)
+    text = (smoke_run / "config.yaml").read_text().replace("mode: rarl", "mode: adversary_vs_uic")
+    (d / "config.yaml").write_text(text)
+    shutil.copy(smoke_run / "policies" / "adversary.pt", d / "policies" / "adversary.pt")
+    return d
+
+
+def test_adversary_found_in_search_folders_and_inputs(tmp_path, smoke_run):
+    from cz150_marl.evaluation.pipeline import collect_controllers
+
+    d = _fake_adversary_run(smoke_run, tmp_path / "outputs" / "adversary_vs_uic")
+    info = resolve_adversary(AdversaryConfig(search=(str(tmp_path / "outputs"),)), [])
+    assert info.source == "found" and info.against_uic and Path(info.run_dir) == d.resolve()
+    cfg = eval_config_from_dict({"runs": [str(smoke_run), str(d)], "baselines": ["zero"]})
+    controllers, runs, _ = collect_controllers(cfg, torch.device("cpu"))
+    assert [c.name for c in controllers] == ["Adversarial-2-s0", "Zero"]
+    info = resolve_adversary(cfg.adversary, runs)
+    assert info.source == "inputs" and Path(info.run_dir) == d.resolve()
+
+
+def test_example_falls_back_without_adversary(tmp_path):
+    from cz150_marl.evaluation.pipeline import evaluate
+
+    cfg = eval_config_from_dict({
+        "baselines": ["zero"], "conditions": ["stochastic"], "n_trials": 2, "compile": False,
+        "progress": False, "figures": False,
+        "adversary": {"search": [str(tmp_path / "none")]}})
+    rec = evaluate(cfg, tmp_path / "out")
+    assert rec["adversary"] is None and rec["example"]["condition"] == "stochastic"
+    assert any("example episode flown under stochastic" in w for w in rec["warnings"])
+    assert (tmp_path / "out" / "tables" / "per_policy.csv").is_file()
