@@ -49,10 +49,10 @@ reports that SCS at default tolerances returned a level 7x too small). Every LMI
 ``cp.bmat`` and symmetrised before ``>>``. Because the controller only sees ``y`` and produces
 ``u``, a state scaling ``x = Tx x_s`` of the plant leaves the controller unchanged;
 :func:`synthesize` and :func:`analyze` accept ``Tx`` (a vector for a diagonal scaling, a matrix,
-or ``"auto"`` for :func:`balance_scaling`, the default) and solve all SDPs on the scaled plant. Input / output
-scalings ``Tu, Ty`` (``u = Tu u_s``, ``y = Ty y_s``) are performance-invariant too and undone on
-the controller (:func:`scale_plant`, :func:`unscale_controller`). Every reported level is
-re-certified a posteriori from the solver's Lyapunov matrices in floating point
+or ``"auto"`` for :func:`balance_scaling`, the default) and solve all SDPs on the scaled plant.
+Input / output scalings ``Tu, Ty`` (``u = Tu u_s``, ``y = Ty y_s``) are performance-invariant
+too and undone on the controller (:func:`scale_plant`, :func:`unscale_controller`). Every reported
+level is re-certified a posteriori from the solver's Lyapunov matrices in floating point
 (:func:`certified_level`), so solver tolerance cannot make a level look smaller than it is.
 """
 
@@ -74,6 +74,7 @@ __all__ = [
     "UICController",
     "analyze",
     "balance_scaling",
+    "certificate_level",
     "certified_level",
     "closed_loop",
     "lower_bound",
@@ -180,6 +181,9 @@ class UICController:
         xi: level certified for this controller by the analysis SDP (:func:`analyze`).
         level_target: the level SDP 2 was solved for, ``relax * xi_min``.
         info: solver times, intermediate scalars and verification results (JSON-friendly).
+        P: optional (N+1, n+nK, n+nK) Lyapunov matrices of the synthesis certificate in the
+            plant's original coordinates, normalised to e = 1 (see :func:`certified_level`);
+            lets anyone re-check the level in floating point without a solver.
 
     """
 
@@ -191,6 +195,7 @@ class UICController:
     xi: float = float("nan")
     level_target: float = float("nan")
     info: dict[str, Any] = field(default_factory=dict)
+    P: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.AK, self.BK, self.CK, self.DK = (
@@ -248,6 +253,7 @@ class UICController:
             "xi": np.array(self.xi),
             "level_target": np.array(self.level_target),
             "info_json": np.array(json.dumps(_jsonable(self.info))),
+            **({"P": self.P} if self.P is not None else {}),
         }
 
     @classmethod
@@ -263,6 +269,7 @@ class UICController:
             xi=float(d["xi"]),
             level_target=float(d["level_target"]),
             info=info,
+            P=np.array(d["P"]) if "P" in d else None,
         )
 
 
@@ -485,22 +492,36 @@ def _solve(prob: cp.Problem, solver: str, verbose: bool, what: str) -> dict[str,
     name = solver.upper()
     if name not in ("CLARABEL", "SCS"):
         raise ValueError(f"solver must be 'CLARABEL' or 'SCS', got {solver!r}")
+    if name == "CLARABEL":
+        # Clarabel occasionally stops with "InsufficientProgress" (cvxpy: SolverError) close to
+        # the optimum; retry without chordal decomposition, then with shorter steps
+        attempts = [{}, {"chordal_decomposition_enable": False}, {"max_step_fraction": 0.9}]
+        kw: dict[str, Any] = {"solver": cp.CLARABEL}
+    else:
+        attempts = [{}]
+        kw = {"solver": cp.SCS, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200_000}
     t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        # "optimal_inaccurate" is recorded in the stats; every level is re-certified afterwards
-        warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-        if name == "CLARABEL":
-            prob.solve(solver=cp.CLARABEL, verbose=verbose)
-        else:
-            prob.solve(
-                solver=cp.SCS, verbose=verbose, eps_abs=1e-9, eps_rel=1e-9, max_iters=200_000
-            )
+    last, tries = "not run", 0
+    for opts in attempts:
+        tries += 1
+        with warnings.catch_warnings():
+            # "optimal_inaccurate" is recorded in the stats; levels are re-certified afterwards
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            try:
+                prob.solve(verbose=verbose, **kw, **opts)
+            except cp.error.SolverError as exc:
+                last = f"SolverError({exc})"
+                continue
+        if prob.status in _ACCEPTED:
+            break
+        last = f"status {prob.status!r}"
+    else:
+        raise RuntimeError(f"{what}: solver {name} failed ({last}) after {len(attempts)} tries")
     wall = time.perf_counter() - t0
-    if prob.status not in _ACCEPTED:
-        raise RuntimeError(f"{what}: solver {name} returned status {prob.status!r}")
     stats = prob.solver_stats
     return {
         "status": prob.status,
+        "tries": tries,
         "wall_s": wall,
         "solve_s": float(stats.solve_time) if stats.solve_time is not None else float("nan"),
         "iters": int(stats.num_iters) if stats.num_iters is not None else -1,
@@ -757,6 +778,7 @@ def _controller_step(
     lmi = _sym(lmi)
     eye = np.eye(size)
     tau = cp.Variable(name="tau")
+    t0 = time.perf_counter()
     p_margin = cp.Problem(
         cp.Maximize(tau), [-lmi - tau * eye >> 0, cp.sigma_max(J) <= jmax, tau <= 1.0]
     )
@@ -764,9 +786,14 @@ def _controller_step(
     tau_v = float(tau.value)
     if not tau_v > 0:
         raise RuntimeError(f"controller LMI k={k}: no strict margin (tau={tau_v:.3e})")
+    J_margin = np.asarray(J.value)  # noqa: N806
     p_norm = cp.Problem(cp.Minimize(cp.sigma_max(J)), [-lmi - (tau_v / 2) * eye >> 0])
-    st2 = _solve(p_norm, solver, verbose, f"controller LMI k={k} (gain)")
-    Jv = np.asarray(J.value)
+    try:
+        st2 = _solve(p_norm, solver, verbose, f"controller LMI k={k} (gain)")
+        Jv = np.asarray(J.value)
+    except RuntimeError as exc:  # the margin solution is feasible (with margin tau): keep it
+        st2 = {"status": f"failed, kept margin solution: {exc}"}
+        Jv = J_margin
     UJV = U @ Jv @ V
     det.update(
         {
@@ -775,7 +802,7 @@ def _controller_step(
             "norm_J": float(np.linalg.norm(Jv, 2)),
             "lam_max_full_lmi": _lam_max(H + UJV + UJV.T),
             "status": [st1["status"], st2["status"]],
-            "wall_s": st1["wall_s"] + st2["wall_s"],
+            "wall_s": time.perf_counter() - t0,
         }
     )
     return Jv, det
@@ -796,6 +823,7 @@ def synthesize(
     reduce_lmi: bool = True,
     check: bool = True,
     horizon: int = 300,
+    analysis: bool = True,
 ) -> UICController:
     """Design an N-eventually time-invariant UIC controller (full order, nK = n).
 
@@ -824,6 +852,9 @@ def synthesize(
         check: run :func:`verify` (analysis SDP, tail stability, lower bound) and store it in
             ``info["verification"]``; ``xi`` is NaN when False.
         horizon: horizon of the lower bound in the verification.
+        analysis: in the verification, solve the analysis SDP (slow for n = 16: minutes);
+            False re-certifies the level from the synthesis Lyapunov matrices instead
+            (:func:`certificate_level`, floating point, no solver).
 
     Returns:
         UICController with AK (N+1, n, n), BK (N+1, n, ny), CK (N+1, nu, n), DK (N+1, nu, ny).
@@ -899,8 +930,14 @@ def synthesize(
     ctrl = unscale_controller(ctrl_s, Tu=Tu, Ty=Ty)
     ctrl.xi_min, ctrl.level_target = xi_min, target
     ctrl.info = info
+    if Tu is None and Ty is None:
+        # P in original coordinates: xi_s = diag(Tx^-1, I) xi, so P = Ti^T P_s Ti
+        ti = np.eye(2 * n) if tx is None else block_diag(np.linalg.inv(tx), np.eye(n))
+        ctrl.P = np.stack([ti.T @ (e * lk[0]) @ ti for lk in lyap])
+        ctrl.P = (ctrl.P + ctrl.P.transpose(0, 2, 1)) / 2
     if check:
-        res = verify(plant, ctrl, N=N, solver=solver, margin=margin, Tx=tx, horizon=horizon)
+        res = verify(plant, ctrl, N=N, solver=solver, margin=margin, Tx=tx, horizon=horizon,
+                     analysis=analysis)
         ctrl.xi = res["xi_analysis"]
         info["verification"] = res
     info["wall_s"] = time.perf_counter() - t_all
@@ -938,10 +975,7 @@ def _analysis_sdp(
     prob = cp.Problem(cp.Minimize(f1 + f2), cons)
     stats = _solve(prob, solver, verbose, "analysis SDP")
     Pv = [np.asarray((Pk.value + Pk.value.T) / 2) for Pk in P]
-    level, det = certified_level(mats, Pv, lam0)
-    det["repair_delta"] = 0.0
-    if not np.isfinite(level):
-        level, det = _repair_certificate(mats, Pv, lam0, det)
+    level, det = _polish_certificate(mats, Pv, lam0)
     return {
         "level": level,
         "solver_level": float(np.sqrt(max(f1.value + f2.value, 0.0))),
@@ -950,23 +984,25 @@ def _analysis_sdp(
     }
 
 
-def _repair_certificate(
+def _polish_certificate(
     mats: Sequence[tuple[np.ndarray, ...]],
     P: list[np.ndarray],  # noqa: N803
     lam0: np.ndarray,
-    det: dict[str, Any],
 ) -> tuple[float, dict[str, Any]]:
-    """Make solver round-off violations of the strict test vanish: ``P_k <- P_k + delta Q_k``.
+    """Best a posteriori level from solver ``P_k`` and ``P_k + delta Q_k`` over a grid of delta.
 
-    ``Q_N = Acl_N^T Q_N Acl_N + I`` (needs rho(Acl_N) < 1) and ``Q_k = Acl_k^T Q_{k+1} Acl_k + I``
-    make every state block ``Axx_k`` exactly ``delta`` more negative and every ``P_k`` more
-    positive. Larger delta makes the test pass more surely but inflates f2 (through
-    ``(-Axx)^{-1}``), so the smallest level over a geometric grid of delta (from twice the
-    violation, factor 3, 12 values) is kept.
+    At the SDP optimum the state blocks ``Axx_k`` are nearly singular, so the solver's round-off
+    (relative 1e-8 of ``||P||``) can break the strict test or inflate ``f2`` through
+    ``(-Axx)^{-1}``. ``Q_N = Acl_N^T Q_N Acl_N + I`` (needs rho(Acl_N) < 1) and
+    ``Q_k = Acl_k^T Q_{k+1} Acl_k + I`` make every ``Axx_k`` exactly ``delta`` more negative and
+    every ``P_k`` more positive; the smallest level over delta = 0 and 16 values from
+    ``max(2 x violation, 1e-13 ||P||)`` up by factors of 3 is returned, with ``repair_delta``.
     """
+    level, det = certified_level(mats, P, lam0)
+    det["repair_delta"] = 0.0
     A_N = mats[-1][0]  # noqa: N806
     if not np.max(np.abs(np.linalg.eigvals(A_N))) < 1:
-        return float("inf"), det
+        return level, det
     nxi = A_N.shape[0]
     Q = [np.zeros((nxi, nxi))] * len(mats)  # noqa: N806
     Q[-1] = solve_discrete_lyapunov(A_N.T, np.eye(nxi))
@@ -976,14 +1012,13 @@ def _repair_certificate(
     Q = [(Qk + Qk.T) / 2 for Qk in Q]  # noqa: N806
     scale = max(np.linalg.norm(Pk, 2) for Pk in P)
     delta0 = max(2.0 * max(det["lam_max_Axx"], -det["lam_min_P"], 0.0), 1e-13 * scale)
-    best, best_det = float("inf"), det
-    for i in range(12):
+    for i in range(16):
         delta = delta0 * 3.0**i
         Pd = [Pk + delta * Qk for Pk, Qk in zip(P, Q, strict=True)]  # noqa: N806
-        level, new = certified_level(mats, Pd, lam0)
-        if level < best:
-            best, best_det = level, {**new, "repair_delta": float(delta)}
-    return best, best_det
+        lvl, new = certified_level(mats, Pd, lam0)
+        if lvl < level:
+            level, det = lvl, {**new, "repair_delta": float(delta)}
+    return level, det
 
 
 def analyze(
@@ -1002,9 +1037,9 @@ def analyze(
     The closed loop is time varying for k < N and invariant afterwards; one ``P_k`` per k = 0..N
     (``P_{N+1} = P_N``). e is normalised to 1 (scaling invariance), the SDP minimises ``f1 + f2``
     and the returned level is re-certified in floating point from the solver's ``P_k``
-    (:func:`certified_level`). Should round-off make those ``P_k`` fail the strict test, they are
-    repaired by ``P_k + delta Q_k`` with Lyapunov-recursion ``Q_k`` (``delta`` in the details); the
-    level is ``inf`` only if that fails too (e.g. an unstable tail).
+    (:func:`certified_level`), also from ``P_k + delta Q_k`` with Lyapunov-recursion ``Q_k``
+    (``_polish_certificate``), which undoes solver round-off; the smallest level is returned. It is
+    ``inf`` only if no tried ``P_k`` passes the strict test (e.g. an unstable tail).
 
     Args:
         plant: the plant.
@@ -1030,6 +1065,37 @@ def analyze(
     lam0 = np.vstack([ps.Lam, np.zeros((ctrl.nK, ps.Lam.shape[1]))])
     out = _analysis_sdp(mats, lam0, margin, solver, verbose)
     return (out["level"], out) if details else out["level"]
+
+
+def certificate_level(
+    plant: Plant, ctrl: UICController, *, polish: bool = True
+) -> tuple[float, dict[str, Any]]:
+    """Level certified by the controller's stored Lyapunov matrices ``ctrl.P`` (no solver).
+
+    A floating-point re-check of the synthesis certificate on the closed loop of ``plant`` and
+    ``ctrl`` (:func:`certified_level`; with ``polish`` also from ``P_k + delta Q_k``, see
+    ``_polish_certificate``), independent of solver tolerances: the level is an upper bound on
+    ``sup{||z|| : |x~| <= 1, ||d|| <= 1}`` whenever it is finite.
+
+    Args:
+        plant: the plant (original coordinates).
+        ctrl: a controller with ``P`` (from :func:`synthesize`, or loaded from npz).
+        polish: also try the Lyapunov-recursion repair of round-off.
+
+    Returns:
+        (level, details); level is ``inf`` if the stored P fails the strict test.
+
+    """
+    if ctrl.P is None:
+        raise ValueError("controller has no stored Lyapunov matrices P")
+    mats = _closed_loop_list(plant, ctrl, ctrl.N)
+    lam0 = np.vstack([plant.Lam, np.zeros((ctrl.nK, plant.Lam.shape[1]))])
+    P = [np.asarray(Pk) for Pk in ctrl.P]  # noqa: N806
+    if len(P) != ctrl.N + 1:
+        raise ValueError(f"controller has {len(P)} Lyapunov matrices, expected {ctrl.N + 1}")
+    if polish:
+        return _polish_certificate(mats, P, lam0)
+    return certified_level(mats, P, lam0)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -1143,8 +1209,13 @@ def verify(
     Tx: np.ndarray | Sequence[float] | str | None = "auto",  # noqa: N803
     horizon: int = 300,
     iters: int = 50,
+    analysis: bool = True,
 ) -> dict[str, Any]:
     """The three checks of UIC.md; never raises, reports.
+
+    With ``analysis=False`` the level of (a) is the floating-point re-check of the stored
+    synthesis certificate (:func:`certificate_level`, needs ``ctrl.P``) instead of the analysis
+    SDP (minutes per model at n = 16); ``xi_method`` says which was used.
 
     (a) analysis level <= relax * xi_min * (1 + tol) (relax * xi_min = ``ctrl.level_target`` unless
     ``relax`` is given); (b) spectral radius of the tail closed loop ``Acl_N`` < 1; (c) lower bound
@@ -1172,10 +1243,17 @@ def verify(
     out["xi_target"] = float(target)
     t0 = time.perf_counter()
     try:
-        lvl, det = analyze(plant, ctrl, N, solver=solver, margin=margin, Tx=Tx, details=True)
-        out["xi_analysis"] = float(lvl)
-        out["xi_analysis_solver"] = det["solver_level"]
-        out["analysis_wall_s"] = det["stats"]["wall_s"]
+        if analysis:
+            lvl, det = analyze(plant, ctrl, N, solver=solver, margin=margin, Tx=Tx, details=True)
+            out["xi_method"] = "analysis_sdp"
+            out["xi_analysis"] = float(lvl)
+            out["xi_analysis_solver"] = det["solver_level"]
+            out["analysis_wall_s"] = det["stats"]["wall_s"]
+        else:
+            lvl, det = certificate_level(plant, ctrl)
+            out["xi_method"] = "synthesis_certificate"
+            out["xi_analysis"] = float(lvl)
+            out["certificate"] = det
     except Exception as exc:  # noqa: BLE001 - report, never raise
         out["xi_analysis"] = float("nan")
         out["errors"].append(f"analysis: {exc!r}")

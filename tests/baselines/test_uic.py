@@ -1,0 +1,300 @@
+"""Tests of the switched UIC baseline: plants, the shipped controller set, the batched policy and
+nonlinear closed-loop flights in the native env (issue 5).
+
+The shipped set (``cz150_marl/baselines/data/uic_controllers.npz``) is rebuilt by
+``python -m cz150_marl.baselines.uic synthesize``; these tests only load it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from cz150_marl.baselines.uic import DEFAULT_SET, SwitchedUIC, load_controller_set, load_uic_policy
+from cz150_marl.baselines.uic_plants import (
+    MEAS_NAMES,
+    UIC_STATE_NAMES,
+    Z_NAMES,
+    build_plant,
+    lambda_matrix,
+)
+from cz150_marl.baselines.uic_synthesis import (
+    Plant,
+    UICController,
+    certificate_level,
+    closed_loop,
+    lower_bound,
+    synthesize,
+    verify,
+)
+from cz150_marl.paths import GAMMA_CON, K_CON
+
+needs_set = pytest.mark.skipif(not DEFAULT_SET.exists(), reason="shipped UIC set not built")
+
+
+@pytest.fixture(scope="module")
+def cset() -> dict:
+    return load_controller_set()
+
+
+@pytest.fixture(scope="module")
+def plants() -> dict[tuple[float, float], Plant]:
+    return {(k, g): build_plant(k, g)[0] for k in K_CON for g in GAMMA_CON}
+
+
+def _ctrl(cs: dict, m: int) -> UICController:
+    return UICController(AK=cs["AK"][m], BK=cs["BK"][m], CK=cs["CK"][m], DK=cs["DK"][m],
+                         xi_min=float(cs["xi_min"][m]), xi=float(cs["xi"][m]),
+                         level_target=float(cs["level_target"][m]), P=cs["P"][m])
+
+
+# ------------------------------------------------------------------------------------------------
+# plants
+# ------------------------------------------------------------------------------------------------
+def test_plant_layout_and_lambda() -> None:
+    p, info = build_plant(0.02, 0.11)
+    assert p.dims == {"n": 16, "nd": 13, "nu": 4, "nz": 14, "ny": 10, "nx0": 5}
+    lam = lambda_matrix()
+    # Lambda's printed nonzeros fall on r, phi, theta, dE, dT in the UIC state order
+    assert [UIC_STATE_NAMES[i] for i in np.nonzero(lam)[0]] == ["r", "phi", "theta", "dE", "dT"]
+    assert np.allclose(lam[np.nonzero(lam)], [0.1, 0.5, 0.5, 0.2, 0.2])
+    assert np.all(p.D12 == 0)
+    # positions: path frame x, y and height h = -down are measured directly
+    for name in ("x", "y", "h", "psi"):
+        row = p.C2[MEAS_NAMES.index(name)]
+        assert row[UIC_STATE_NAMES.index(name)] == 1 and np.count_nonzero(row) == 1
+    # z weights: 0.2 on positions, 5 on actuators
+    assert p.C1[Z_NAMES.index("h"), UIC_STATE_NAMES.index("h")] == pytest.approx(0.2)
+    assert p.C1[Z_NAMES.index("dT"), UIC_STATE_NAMES.index("dT")] == pytest.approx(5.0)
+    # T: signed rotation of the positions, dT in units of the throttle command range
+    t = info.transform.copy()
+    i_dt = UIC_STATE_NAMES.index("dT")
+    assert t[i_dt, 15] == pytest.approx(1.0 / info.throttle_scale)
+    assert 100.0 < info.throttle_scale < 120.0
+    t[i_dt, 15] = 1.0
+    assert np.allclose(t @ t.T, np.eye(16))
+
+
+def test_plant_matches_nonlinear_step() -> None:
+    """One ZOH step of the plant reproduces a small nonlinear RK4 step about the trim."""
+    from cz150_marl.aircraft import AircraftParams
+    from cz150_marl.physics import rk4_step
+
+    p, info = build_plant(0.012, -0.11)
+    params = AircraftParams()
+    x0 = torch.tensor(info.trim_state, dtype=torch.float64)
+    du = np.array([0.01, -0.01, 0.005, 2.0])
+    u = torch.tensor(info.delta_cmd_trim + du, dtype=torch.float64)
+    x1 = rk4_step(x0[None], u[None], params, 0.04)[0].numpy()
+    # reference: trim motion over one step (psi advances, position moves along the trim path)
+    xr = rk4_step(x0[None], torch.tensor(info.delta_cmd_trim)[None], params, 0.04)[0].numpy()
+    dx = x1 - xr
+    # position / heading error in the path frame at the reference's new heading
+    c, s = math.cos(xr[8]), math.sin(xr[8])
+    dx[0:2] = [c * dx[0] + s * dx[1], -s * dx[0] + c * dx[1]]
+    pred = p.B2 @ du
+    got = info.transform @ dx
+    assert np.allclose(got, pred, rtol=0.05, atol=1e-4)
+
+
+# ------------------------------------------------------------------------------------------------
+# shipped controller set
+# ------------------------------------------------------------------------------------------------
+@needs_set
+def test_shipped_set_covers_grid(cset: dict) -> None:
+    assert len(cset["kappa"]) == 25 and cset["N"] == 5
+    have = {(round(float(k), 6), round(float(g), 6)) for k, g in zip(cset["kappa"], cset["gamma"])}
+    assert have == {(round(k, 6), round(g, 6)) for k in K_CON for g in GAMMA_CON}
+    meta = cset["meta"]
+    assert meta["complete"] and meta["all_verified"] and meta["dt"] == 0.04
+    assert np.all(cset["xi"] <= 1.3 * cset["xi_min"] * (1 + 1e-6))
+
+
+@needs_set
+def test_every_tail_closed_loop_is_stable(cset: dict, plants: dict) -> None:
+    for m in range(len(cset["kappa"])):
+        plant = plants[(float(cset["kappa"][m]), float(cset["gamma"][m]))]
+        acl = closed_loop(plant, _ctrl(cset, m), cset["N"])[0]
+        rho = np.max(np.abs(np.linalg.eigvals(acl)))
+        assert rho < 1.0, (cset["kappa"][m], cset["gamma"][m], rho)
+
+
+@needs_set
+def test_stored_certificates_recheck_the_reported_level(cset: dict, plants: dict) -> None:
+    """Floating-point re-check of every stored Lyapunov certificate on freshly built plants."""
+    for m in range(len(cset["kappa"])):
+        plant = plants[(float(cset["kappa"][m]), float(cset["gamma"][m]))]
+        lvl, det = certificate_level(plant, _ctrl(cset, m))
+        assert math.isfinite(lvl) and det["ok"]
+        assert lvl <= cset["xi"][m] * (1 + 1e-6) + 1e-9
+        assert lvl <= cset["level_target"][m] * (1 + 1e-6)
+
+
+@needs_set
+@pytest.mark.parametrize("kg", [(0.0, 0.0), (0.02, 0.21), (-0.012, -0.11)])
+def test_lower_bound_below_reported_level(kg: tuple[float, float], cset: dict, plants: dict
+                                          ) -> None:
+    """Independent of any SDP: the truncated-operator lower bound stays below xi."""
+    m = int(np.nonzero((np.isclose(cset["kappa"], kg[0])) & np.isclose(cset["gamma"], kg[1]))[0][0])
+    ctrl = _ctrl(cset, m)
+    lb = lower_bound(plants[kg], ctrl, horizon=250, iters=25)
+    assert 0.5 * ctrl.xi < lb <= ctrl.xi * (1 + 1e-4)
+
+
+# ------------------------------------------------------------------------------------------------
+# synthesis from scratch on a reduced aircraft plant
+# ------------------------------------------------------------------------------------------------
+def _longitudinal(plant: Plant) -> Plant:
+    st = [UIC_STATE_NAMES.index(n) for n in ("q", "u", "w", "theta", "h", "dE", "dT")]
+    ys = [MEAS_NAMES.index(n) for n in ("q", "V_r", "theta", "h")]
+    zs = [Z_NAMES.index(n) for n in ("q", "V_r", "theta", "h", "dE", "dT")]
+    ds = [0, 2] + [3 + i for i in ys]  # wind N, D and the measured channels' noise
+    us = [0, 3]
+    lam = plant.Lam[st][:, [2, 3, 4]]
+    return Plant(A=plant.A[np.ix_(st, st)], B1=plant.B1[np.ix_(st, ds)],
+                 B2=plant.B2[np.ix_(st, us)], C1=plant.C1[np.ix_(zs, st)],
+                 D11=plant.D11[np.ix_(zs, ds)], D12=plant.D12[np.ix_(zs, us)],
+                 C2=plant.C2[np.ix_(ys, st)], D21=plant.D21[np.ix_(ys, ds)], Lam=lam)
+
+
+def test_reduced_aircraft_synthesis_from_scratch() -> None:
+    plant = _longitudinal(build_plant(0.0, 0.11)[0])
+    ctrl = synthesize(plant, N=2, relax=1.3, check=False)
+    res = verify(plant, ctrl, analysis=False, horizon=200, iters=20)
+    assert res["ok"], res
+    assert res["xi_analysis"] <= 1.3 * ctrl.xi_min * (1 + 1e-6)
+    assert res["lower_bound"] <= res["xi_analysis"]
+
+
+# ------------------------------------------------------------------------------------------------
+# policy mechanics
+# ------------------------------------------------------------------------------------------------
+def _toy_set(n_k: int = 2) -> dict:
+    """A 2 x 2 grid of distinguishable scalar-ish controllers (nK = 2, N = 2)."""
+    kap, gam, AK, BK, CK, DK = [], [], [], [], [], []
+    for m, (k, g) in enumerate([(0.0, 0.0), (0.0, 0.1), (0.02, 0.0), (0.02, 0.1)]):
+        kap.append(k)
+        gam.append(g)
+        AK.append(np.stack([0.5 * np.eye(n_k)] * 3))
+        BK.append(np.stack([np.full((n_k, 10), 0.1 * (m + 1))] * 3))
+        CK.append(np.stack([np.full((4, n_k), 1.0)] * 3))
+        DK.append(np.stack([np.full((4, 10), float(i + 10 * m)) for i in range(3)]))
+    return {"kappa": np.array(kap), "gamma": np.array(gam), "AK": np.stack(AK),
+            "BK": np.stack(BK), "CK": np.stack(CK), "DK": np.stack(DK)}
+
+
+def _ctx(kappa: list[float], gamma: list[float], t: list[int], te: torch.Tensor | None = None
+         ) -> dict:
+    b = len(kappa)
+    return {"tracking_error": torch.ones(b, 13) if te is None else te,
+            "kappa": torch.tensor(kappa), "gamma": torch.tensor(gamma),
+            "t": torch.tensor(t), "cmd_ref": torch.zeros(b, 4)}
+
+
+def test_policy_switching_time_index_and_state() -> None:
+    half = (0.4, 0.4, 0.4, 60.0)
+    pol = SwitchedUIC(_toy_set(), 2, half)
+    te = torch.zeros(2, 13)
+    te[:, 0] = 1.0  # dy = e_p
+    ks = []
+    for step in range(5):
+        kap = [0.0, 0.0] if step < 3 else [0.019, 0.001]  # env 0 switches at step 3
+        a = pol(None, _ctx(kap, [0.0, 0.04], [step, step], te))
+        ks.append(pol.k.clone())
+        u = a.double() * torch.tensor(half, dtype=torch.float64)
+        # DK index = time index (toy) + 10 * model; CK xK adds the carried state
+        assert torch.allclose(u[:, 0], pol.last_u[:, 0], rtol=1e-5)
+    assert pol.model.tolist() == [2, 0]  # nearest grid points (0.02, 0.0) and (0.0, 0.0)
+    assert [int(k[0]) for k in ks] == [1, 2, 2, 1, 2]  # restarted at the switch, clamped at N
+    assert int(pol.n_switches[0]) == 1
+    x_before = pol.xK.clone()
+    assert torch.all(x_before != 0)
+    pol.reset(torch.tensor([True, False]))
+    assert torch.all(pol.xK[0] == 0) and torch.equal(pol.xK[1], x_before[1])
+    assert int(pol.model[0]) == -1
+
+    # controller state carried over vs reset at a switch
+    outs = {}
+    for reset_on_switch in (False, True):
+        p = SwitchedUIC(_toy_set(), 1, half, reset_on_switch=reset_on_switch)
+        for step in range(3):
+            p(None, _ctx([0.0], [0.0], [step], te[:1]))
+        outs[reset_on_switch] = p(None, _ctx([0.02], [0.0], [3], te[:1]))
+    # first step after the switch: DK_0 of model 2 (= 20 per dy) plus CK xK (carried only)
+    u_reset = float(outs[True][0, 0]) * 0.4
+    u_carry = float(outs[False][0, 0]) * 0.4
+    assert u_reset == pytest.approx(20.0, rel=1e-6)
+    assert u_carry > u_reset
+
+
+def test_policy_measurement_sign_of_height() -> None:
+    te = torch.arange(13, dtype=torch.float64)[None]
+    y = SwitchedUIC.measurement(te)
+    assert y.shape == (1, 10) and float(y[0, 9]) == -9.0 and float(y[0, 8]) == 8.0
+
+
+# ------------------------------------------------------------------------------------------------
+# nonlinear closed-loop flights in the native env
+# ------------------------------------------------------------------------------------------------
+def _fly(config, seed: int = 0, patterns: torch.Tensor | None = None) -> dict[str, np.ndarray]:
+    """Fly the switched UIC in the native TorchRL env, one env per pattern (all at once)."""
+    from tensordict import TensorDict
+
+    from cz150_marl.envs import make_torchrl_env
+
+    n = 20 if patterns is None else len(patterns)
+    patterns = torch.arange(n) if patterns is None else patterns
+    env = make_torchrl_env(num_envs=n, config=config, seed=seed)
+    pol = load_uic_policy(num_envs=n, config=config)
+    env.reset()
+    # one pattern per env: reset_options fixes a single pattern for all envs, so the patterns
+    # are set on the fresh state directly (same as the env's own reset with a pattern override)
+    env._state = env.core.initial_state(env._seeds, env._episodes, pattern=patterns)
+    env._last_obs = env.core.observe(env._state)
+    pol.reset()
+    steps = int(env.core.n_steps[patterns].max())
+    alive = torch.ones(n, dtype=torch.bool)
+    err_sum, err_max, count = torch.zeros(n), torch.zeros(n), torch.zeros(n)
+    failed = torch.zeros(n, dtype=torch.bool)
+    clip = torch.zeros(n, 4)
+    sat = torch.zeros(n, 4)
+    for _ in range(steps):
+        ctx = env._context(env._last_obs)
+        a = pol(env._last_obs["aircraft"], ctx)
+        clip += (a.abs() > 1).float() * alive[:, None]
+        td = TensorDict({"aircraft": TensorDict({"action": a.view(n, 1, 4)}, batch_size=(n, 1))},
+                        batch_size=(n,))
+        nxt = env.step(td)["next"]
+        pe = nxt["aircraft", "info", "path_error"].view(n)
+        sat += nxt["aircraft", "info", "saturated"].view(n, 4) * alive[:, None]
+        err_sum += torch.where(alive, pe, 0.0)
+        err_max = torch.where(alive, torch.maximum(err_max, pe), err_max)
+        count += alive.float()
+        failed |= nxt["terminated"].view(n) & alive
+        alive &= ~nxt["done"].view(n)
+        if not alive.any():
+            break
+    return {"mpe": (err_sum / count).numpy(), "maxpe": err_max.numpy(), "failed": failed.numpy(),
+            "clip_share": (clip / count[:, None]).numpy(), "sat_share": (sat / count[:, None]).numpy()}
+
+
+@needs_set
+def test_nominal_flights_follow_all_20_patterns() -> None:
+    from cz150_marl.envs.config import EnvConfig
+
+    res = _fly(EnvConfig.quiet(uncertainty="none"))
+    assert not res["failed"].any()
+    assert np.all(res["mpe"] < 1.0), res["mpe"]
+
+
+@needs_set
+def test_disturbed_stochastic_flights_complete() -> None:
+    from cz150_marl.envs.config import EnvConfig
+
+    res = _fly(EnvConfig(uncertainty="stochastic"), seed=7,
+               patterns=torch.tensor([0, 3, 6, 9, 12, 15, 18, 19]))
+    assert not res["failed"].any(), res
+    assert np.all(np.isfinite(res["mpe"]))
