@@ -8,7 +8,8 @@ collection and update.
 
 When stable-baselines3 is installed (``pip install -e ".[bench]"``), SB3's PPO does the same work
 on the same physics: the aircraft side of ``cz150_rarl_v0`` as a single-agent Gymnasium env
-(:class:`cz150_marl.envs.gym_env.AircraftGymEnv`) with a frozen adversary MLP (64-64 tanh, the
+(:class:`cz150_marl.envs.gym_env.AircraftGymEnv`, its batch-of-one core step compiled like ours
+unless ``--sb3-eager``) with a frozen adversary MLP (64-64 tanh, the
 same size as ours, so both stacks pay for the opponent's inference), 8 envs in a DummyVecEnv,
 ``n_steps=2048, batch_size=64, n_epochs=10``; one ``learn(16384)`` is timed and doubled (the
 two RARL phases cost the same).
@@ -68,17 +69,24 @@ class _FrozenMLP:
         return np.clip(h @ self.w[-1], -1.0, 1.0)
 
 
-def sb3(n_envs: int = 8, n_steps: int = 2048) -> float | None:
+def sb3(n_envs: int = 8, n_steps: int = 2048, compile: bool = True) -> float | None:
+    """Seconds of one SB3 RARL iteration (2 x learn(n_envs * n_steps)), None without SB3."""
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import DummyVecEnv
     except ImportError:
         return None
+    import torch
+
     from cz150_marl.envs.gym_env import AircraftGymEnv
 
-    venv = DummyVecEnv([lambda i=i: AircraftGymEnv(_FrozenMLP(19, 6, i),
+    torch.set_num_threads(1)  # as ours (train.num_threads); SB3's own default would oversubscribe
+    venv = DummyVecEnv([lambda i=i: AircraftGymEnv(_FrozenMLP(19, 6, i), compile_core=compile,
                                                    uncertainty="adversarial")
                         for i in range(n_envs)])
+    if compile:  # pay the compile outside the timing, as for ours
+        venv.reset()
+        venv.step(np.zeros((n_envs, 4), dtype=np.float32))
     venv.seed(0)
     model = PPO(
         "MlpPolicy", venv, n_steps=n_steps, batch_size=64, n_epochs=10, learning_rate=3e-4,
@@ -92,11 +100,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--iters", type=int, default=2, help="iterations of our trainer (last timed)")
     ap.add_argument("--no-sb3", action="store_true", help="skip the SB3 comparison")
+    ap.add_argument("--sb3-only", action="store_true", help="only the SB3 side")
+    ap.add_argument("--sb3-eager", action="store_true", help="SB3's env core not compiled")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for our trainer")
     args = ap.parse_args()
+    if args.sb3_only:
+        sb = sb3(compile=not args.sb3_eager)
+        print(json.dumps({"sb3_iteration_s": sb}) if args.json else f"SB3: {sb} s per iteration")
+        return
     res = ours(args.iters, args.overrides)
-    sb = None if args.no_sb3 else sb3()
+    sb = None if args.no_sb3 else sb3(compile=not args.sb3_eager)
     out = {k: round(v, 3) for k, v in res.items() if k != "frames"}
     out["sb3_iteration_s"] = None if sb is None else round(sb, 3)
     out["ratio"] = None if sb is None else round(sb / res["iteration_s"], 3)

@@ -202,13 +202,16 @@ class Cz150ParallelEnv(ParallelEnv):
 
     Arguments
     ---------
-    ``parallel_env(config=None, aircraft=None, render_mode=None, device="cpu", **options)``:
+    ``parallel_env(config=None, aircraft=None, render_mode=None, device="cpu",
+    compile_core=False, **options)``:
     ``options`` are :class:`~cz150_marl.envs.config.EnvConfig` fields (e.g.
     ``uncertainty="stochastic"``, ``disturbances={"wind": False}``), exclusive with
     ``config``; ``aircraft`` an :class:`~cz150_marl.aircraft.AircraftParams`;
     ``render_mode`` ``"rgb_array"`` (``render()`` returns an (H, W, 3) uint8 top view + 3D
     picture of the path flown so far against the reference) or ``"human"`` (a matplotlib
-    window redrawn every step); ``device`` the torch device of the simulation.
+    window redrawn every step); ``device`` the torch device of the simulation;
+    ``compile_core`` runs the batch-of-one core step through ``torch.compile`` (about 10x
+    faster per step once compiled; the first step pays the compile time).
 
     Version History
     ---------------
@@ -228,6 +231,7 @@ class Cz150ParallelEnv(ParallelEnv):
         aircraft: AircraftParams | None = None,
         render_mode: str | None = None,
         device: torch.device | str = "cpu",
+        compile_core: bool = False,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} "
@@ -236,7 +240,8 @@ class Cz150ParallelEnv(ParallelEnv):
         self.params = aircraft or AircraftParams()
         self.device = torch.device(device)
         self.render_mode = render_mode
-        self.core = GameCore(self.cfg, self.params, device=self.device)
+        self.compile_core = bool(compile_core)
+        self.core = GameCore(self.cfg, self.params, device=self.device, compile=compile_core)
         self.possible_agents = list(self.core.agents)
         self.agents: list[str] = []
         self.observation_spaces = {
@@ -433,7 +438,8 @@ class Cz150ParallelEnv(ParallelEnv):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self.core = GameCore(self.cfg, self.params, device=self.device)
+        self.core = GameCore(self.cfg, self.params, device=self.device,
+                             compile=self.__dict__.get("compile_core", False))
 
 
 def parallel_env(**options: Any) -> Cz150ParallelEnv:
@@ -450,13 +456,14 @@ def parallel_env(**options: Any) -> Cz150ParallelEnv:
     aircraft = options.pop("aircraft", None)
     render_mode = options.pop("render_mode", None)
     device = options.pop("device", "cpu")
+    compile_core = options.pop("compile_core", False)
     config = options.pop("config", None)
     if config is None:
         config = env_config_from_dict(options)
     elif options:
         raise ValueError(f"pass either config= or EnvConfig fields, not both (got "
                          f"{sorted(options)})")
-    return Cz150ParallelEnv(config, aircraft, render_mode, device)
+    return Cz150ParallelEnv(config, aircraft, render_mode, device, compile_core)
 
 
 # ------------------------------------------------------------------ docstring tables
