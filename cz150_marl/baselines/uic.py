@@ -183,7 +183,7 @@ class SwitchedUIC:
 
     @staticmethod
     def measurement(tracking_error: torch.Tensor) -> torch.Tensor:
-        """dy (B, 10) = [p q r V phi theta psi x y h] errors from the env's tracking error (13)."""
+        """Dy (B, 10) = [p q r V phi theta psi x y h] errors from the env's tracking error (13)."""
         y = tracking_error[:, list(_Y_COLS)].clone()
         y[:, _H_COL] = -y[:, _H_COL]
         return y
@@ -279,7 +279,8 @@ def _synth_one(job: tuple[int, int, float, float, dict[str, Any], str]) -> dict[
     t0 = time.perf_counter()
     summary: dict[str, Any] = {"index": [i, j], "kappa": kappa, "gamma": gamma}
     try:
-        plant, info = build_plant(kappa, gamma, index=(i, j), dt=opts["dt"])
+        plant, info = build_plant(kappa, gamma, index=(i, j), dt=opts["dt"],
+                                  delta_c_weight=opts.get("delta_c_weight", 0.0))
         ctrl = synthesize(plant, N=opts["N"], relax=opts["relax"], solver=opts["solver"],
                           check=True, analysis=opts["analysis"], horizon=opts["horizon"])
         ver = ctrl.info["verification"]
@@ -292,6 +293,7 @@ def _synth_one(job: tuple[int, int, float, float, dict[str, Any], str]) -> dict[
             "verification": ver,
             "synthesis": {k: v for k, v in ctrl.info.items() if k != "verification"},
             "wall_s": time.perf_counter() - t0,
+            "plant_options": {"delta_c_weight": opts.get("delta_c_weight", 0.0)},
         }
         arrays = {
             "AK": ctrl.AK, "BK": ctrl.BK, "CK": ctrl.CK, "DK": ctrl.DK, "P": ctrl.P,
@@ -342,6 +344,7 @@ def assemble(out_dir: str | os.PathLike, opts: Mapping[str, Any] | None = None,
         "dt": metas[0].get("dt", opts.get("dt", 0.04)),
         "N": int(arrays["AK"].shape[1] - 1),
         "relax": metas[0]["synthesis"].get("relax"),
+        "plant_options": metas[0].get("plant_options", {"delta_c_weight": 0.0}),
         "solver": metas[0]["synthesis"].get("solver"),
         "n_models": len(loaded),
         "complete": have >= grid,
@@ -392,8 +395,8 @@ def _parse_models(specs: Sequence[str] | None) -> list[tuple[int, int, float, fl
 
 
 def _cmd_synthesize(args: argparse.Namespace) -> int:
-    from concurrent.futures import ProcessPoolExecutor, as_completed
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from tqdm import tqdm
 
@@ -402,7 +405,7 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
     if args.skip_existing:
         models = [m for m in models if not (out_dir / "parts" / _part_name(m[0], m[1])).exists()]
     opts = {"N": args.N, "relax": args.relax, "solver": args.solver, "analysis": args.analysis,
-            "horizon": args.horizon, "dt": 0.04}
+            "horizon": args.horizon, "dt": 0.04, "delta_c_weight": args.delta_c_weight}
     jobs = [(i, j, k, g, opts, str(out_dir)) for i, j, k, g in models]
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
@@ -454,10 +457,11 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from cz150_marl.baselines.uic_synthesis import UICController, verify
 
     cs = load_controller_set(args.path)
+    popts = cs["meta"].get("plant_options", {})
     bad = 0
     for m in range(len(cs["kappa"])):
         k, g = float(cs["kappa"][m]), float(cs["gamma"][m])
-        plant, _ = build_plant(k, g)
+        plant, _ = build_plant(k, g, **popts)
         ctrl = UICController(AK=cs["AK"][m], BK=cs["BK"][m], CK=cs["CK"][m], DK=cs["DK"][m],
                              xi_min=float(cs["xi_min"][m]), xi=float(cs["xi"][m]),
                              level_target=float(cs["level_target"][m]), P=cs["P"][m])
@@ -487,6 +491,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "floating-point re-check of the synthesis certificate")
     s.add_argument("--horizon", type=int, default=300, help="lower-bound horizon (steps)")
     s.add_argument("--skip-existing", action="store_true", help="skip models with a part file")
+    s.add_argument("--delta-c-weight", type=float, default=5.0,
+                   help="weight (x the Delta_C bounds) of the aerodynamic uncertainty as a design "
+                        "disturbance; 0 = the paper's disturbance model (wind + noise only)")
     s.set_defaults(func=_cmd_synthesize)
     a = sub.add_parser("assemble", help="combine part files into the controller set")
     a.add_argument("--out", default=str(DATA_DIR))

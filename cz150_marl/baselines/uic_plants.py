@@ -20,6 +20,9 @@ Conventions (UIC.md, the authors' design script):
   V_r = |v - R_Ib^T w| is linearised with the wind, so wind enters y (and z) directly.
 - **Disturbance** d = [wind (3, NED steady wind); sensor noise (10)], weights folded in:
   wind 10 I3, noise 3 diag(sigma) with the SPEC 5 sigmas (``DisturbanceConfig.sensor_std``).
+  Optionally (``delta_c_weight > 0``, the shipped set uses 5) d also holds the 6 aerodynamic
+  coefficient perturbations Delta_C (SPEC 6) weighted by ``delta_c_weight`` x their bounds: a
+  departure from the paper, without which stochastic Delta_C destabilises most trials.
 - **Performance** z = diag(w) [p q r, V_r, phi theta psi, h x y, dE dA dR dT] with
   w = [1/(2 pi) x3, 0.1, 4/pi, 4/pi, 1/pi, 0.2 x3, 5 x4] (paper appendix); D12 = 0.
 - **Lambda** (16 x 5): (3,1) = 0.1 (r), (7,2) = 0.5 (phi), (8,3) = 0.5 (theta),
@@ -74,6 +77,8 @@ Z_WEIGHTS = (
     + (5.0,) * 4
 )
 DIST_NAMES = ("wind_N", "wind_E", "wind_D") + tuple(f"noise_{n}" for n in MEAS_NAMES)
+#: extra disturbance channels when ``build_plant(delta_c_weight > 0)``
+DELTA_C_NAMES = ("dC_X", "dC_Y", "dC_Z", "dC_L", "dC_M", "dC_N")
 WIND_WEIGHT = 10.0
 NOISE_SCALE = 3.0
 
@@ -177,6 +182,7 @@ def build_plant(
     noise_scale: float = NOISE_SCALE,
     index: tuple[int, int] = (-1, -1),
     scale_throttle: bool = True,
+    delta_c_weight: float = 0.0,
 ) -> tuple[Plant, ModelInfo]:
     """Discrete UIC plant (see the module docstring) for one trim.
 
@@ -190,6 +196,9 @@ def build_plant(
         wind_weight, noise_scale: disturbance weights (10 and 3 in the paper's design).
         index: grid indices stored in the metadata.
         scale_throttle: express the dT state in units of :func:`throttle_scale` (default).
+        delta_c_weight: if > 0, append the 6 aerodynamic coefficient perturbations Delta_C
+            (SPEC 6) to the disturbance d, weighted by ``delta_c_weight * delta_max`` (the
+            uncertainty bounds of ``params``); 0 (the paper's design) leaves them out.
 
     Returns:
         (Plant, ModelInfo).
@@ -216,12 +225,17 @@ def build_plant(
 
     sig = np.asarray(sensor_std if sensor_std is not None else DisturbanceConfig().sensor_std,
                      dtype=np.float64)[list(_SENSOR_IDX)]
-    nd = 3 + 10
+    n_dc = 6 if delta_c_weight > 0 else 0
+    nd = 3 + 10 + n_dc
     Wd_wind = wind_weight * np.eye(3)
     Wd_noise = noise_scale * np.diag(sig)
 
     B1 = np.zeros((16, nd))
     B1[:, :3] = Bw @ Wd_wind
+    if n_dc:
+        bound = np.maximum(np.abs(params.uncertainty.delta_min),
+                           np.abs(params.uncertainty.delta_max))
+        B1[:, 13:] = (T @ lin.B_dc) @ np.diag(delta_c_weight * bound)
 
     def rows(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
         C = np.zeros((len(names), 16))
@@ -235,11 +249,11 @@ def build_plant(
         return C, Dw
 
     C2, D2w = rows(MEAS_NAMES)
-    D21 = np.hstack([D2w @ Wd_wind, Wd_noise])
+    D21 = np.hstack([D2w @ Wd_wind, Wd_noise, np.zeros((len(MEAS_NAMES), n_dc))])
     C1, D1w = rows(Z_NAMES)
     wz = np.asarray(Z_WEIGHTS)
     C1 = wz[:, None] * C1
-    D11 = np.hstack([wz[:, None] * D1w @ Wd_wind, np.zeros((len(Z_NAMES), 10))])
+    D11 = np.hstack([wz[:, None] * D1w @ Wd_wind, np.zeros((len(Z_NAMES), 10 + n_dc))])
     D12 = np.zeros((len(Z_NAMES), 4))
     plant = Plant(A=A, B1=B1, B2=B2, C1=C1, D11=D11, D12=D12, C2=C2, D21=D21,
                   Lam=lambda_matrix())
