@@ -205,6 +205,12 @@ class GameCore:
             out[k] = torch.where(m, new[k], v)
         return out
 
+    @staticmethod
+    def scatter(old: dict[str, torch.Tensor], new: dict[str, torch.Tensor], index: torch.Tensor
+                ) -> dict[str, torch.Tensor]:
+        """``old`` with rows ``index`` (K,) replaced by the K rows of ``new`` (a new dict)."""
+        return {k: v.index_copy(0, index, new[k]) for k, v in old.items()}
+
     # ------------------------------------------------------------ observation
     def gust(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
         """Body-axis gust velocity (B, 3) [m/s] of the Dryden state."""

@@ -123,7 +123,6 @@ class Cz150TorchRLEnv(EnvBase):
         self._seeds = torch.arange(n, device=self.device) + int(seed)
         self._episodes = torch.full((n,), -1, dtype=torch.long, device=self.device)
         self._state: dict[str, torch.Tensor] | None = None
-        self._last: TensorDictBase | None = None
         self._make_specs()
 
     # ------------------------------------------------------------------ specs
@@ -216,25 +215,42 @@ class Cz150TorchRLEnv(EnvBase):
         if self._state is None or mask is None:
             mask = torch.ones(n, dtype=torch.bool, device=self.device)
         self._episodes = torch.where(mask, self._episodes + 1, self._episodes)
-        fresh = self.core.initial_state(
-            self._seeds, self._episodes, pattern=self._override("pattern"),
-            wind=self._override("wind"), delay=self._override("delay"),
-        )
-        self._state = fresh if self._state is None else GameCore.merge(self._state, fresh, mask)
+        over = {k: self._override(k) for k in ("pattern", "wind", "delay")}
+        full = self._state is None or bool(mask.all())
+        if full:
+            self._state = self.core.initial_state(self._seeds, self._episodes, **over)
+            idx = None
+        else:  # fresh states only for the envs being reset (draws are per env: same result)
+            idx = mask.nonzero().squeeze(-1)
+            fresh = self.core.initial_state(
+                self._seeds[idx], self._episodes[idx],
+                **{k: None if v is None else v[idx] for k, v in over.items()},
+            )
+            self._state = GameCore.scatter(self._state, fresh, idx)
         for pol in self.opponents.values():
             if hasattr(pol, "reset"):
                 pol.reset(mask)
-        obs = self.core.observe(self._state)
-        info = info_from_out({**self.core.zero_info(n), "path_error": obs["path_error"]},
-                             torch.float32, self.info_keys)
-        zeros = torch.zeros(n, dtype=torch.bool, device=self.device)
-        out = self._pack(obs, info, None, zeros, zeros)
-        if self._last is not None and not bool(mask.all()):
-            keep = self._last.exclude(*[(g, "reward") for g in self.groups])
-            out = _select(mask, out, keep)
-        self._last_obs = obs
-        self._last = out
-        return out
+        new_obs = self.core.observe(fresh if idx is not None else self._state)
+        k = n if idx is None else int(idx.shape[0])
+        new_info = info_from_out({**self.core.zero_info(k), "path_error": new_obs["path_error"]},
+                                 torch.float32, self.info_keys)
+        if idx is None:
+            obs, info = new_obs, new_info
+            term = trunc = torch.zeros(n, dtype=torch.bool, device=self.device)
+        else:  # the other envs keep their last observation, info and flags
+            obs = {key: v.index_copy(0, idx, new_obs[key].to(v.dtype))
+                   for key, v in self._last_obs.items() if key in new_obs}
+            info = {key: v.index_copy(0, idx, new_info[key]) for key, v in self._last_info.items()}
+            term = self._last_flags[0].index_fill(0, idx, False)
+            trunc = self._last_flags[1].index_fill(0, idx, False)
+        self._remember(obs, info, term, trunc)
+        return self._pack(obs, info, None, term, trunc)
+
+    def _remember(self, obs: dict[str, torch.Tensor], info: dict[str, torch.Tensor],
+                  terminated: torch.Tensor, truncated: torch.Tensor) -> None:
+        """Keep the last outputs: fixed opponents act on them, partial resets reuse them."""
+        self._last_obs, self._last_info = obs, info
+        self._last_flags = (terminated, truncated)
 
     def _actions(self, tensordict: TensorDictBase) -> dict[str, torch.Tensor]:
         n = self.batch_size[0]
@@ -265,28 +281,14 @@ class Cz150TorchRLEnv(EnvBase):
         actions = self._actions(tensordict)
         self._state, out = self.core.step(self._state, actions["aircraft"],
                                           actions.get("adversary"))
-        self._last_obs = out
         info = info_from_out(out, torch.float32, self.info_keys)
-        td = self._pack(out, info, out["reward"], out["terminated"], out["truncated"])
-        self._last = td
-        return td
+        self._remember(out, info, out["terminated"], out["truncated"])
+        return self._pack(out, info, out["reward"], out["terminated"], out["truncated"])
 
     @property
     def state(self) -> dict[str, torch.Tensor] | None:
         """The batched game state (read-only use; see :mod:`cz150_marl.envs.core`)."""
         return self._state
-
-
-def _select(mask: torch.Tensor, new: TensorDictBase, old: TensorDictBase) -> TensorDictBase:
-    """Per-env select of two tensordicts with batch (N,): new where mask, else old."""
-    out = new.clone()
-    for key in new.keys(include_nested=True, leaves_only=True):
-        if key not in old.keys(include_nested=True, leaves_only=True):
-            continue
-        a, b = new.get(key), old.get(key)
-        m = mask.reshape(-1, *([1] * (a.dim() - 1)))
-        out.set(key, torch.where(m, a, b))
-    return out
 
 
 def make_torchrl_env(num_envs: int = 8, device: str | torch.device = "cpu", *,
