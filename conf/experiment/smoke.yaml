@@ -5,6 +5,7 @@ train:
   n_envs: 4
   compile_env: false
   compile_update: false
+  compile_policy: false
 ppo:
   n_steps: 64
   minibatch_size: 64

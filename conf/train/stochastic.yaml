@@ -5,6 +5,7 @@ n_envs: 8               # parallel environments
 device: cpu
 compile_env: true       # torch.compile the simulator step (~60 s once, cached on disk)
 compile_update: true    # torch.compile the PPO minibatch update
+compile_policy: true    # torch.compile the collector's policy (both actors)
 save_every: 10          # keep checkpoints/iter_XXXX.pt every this many iterations
 num_threads: 1          # torch threads; 1 is fastest at 8 envs / minibatch 64 (0 = torch default)
 uic_controllers: ""     # only for adversary_vs_uic

@@ -66,7 +66,8 @@ class TrainConfig:
             ``adversary_vs_uic`` (an adversary trained against the fixed UIC baseline).
         n_iter: RARL iterations N_iter. n_envs: parallel envs.
         device: torch device. compile_env: compile the simulator step. compile_update: compile
-            the PPO update step. save_every: keep a numbered checkpoint every this many
+            the PPO update step. compile_policy: compile the collector's policy
+            (both actors' forward). save_every: keep a numbered checkpoint every this many
             iterations (``checkpoints/last.pt`` is rewritten after every phase).
         uic_controllers: path of the UIC controller set (``adversary_vs_uic``); empty = the
             shipped one.
@@ -82,6 +83,7 @@ class TrainConfig:
     device: str = "cpu"
     compile_env: bool = True
     compile_update: bool = True
+    compile_policy: bool = True
     save_every: int = 10
     uic_controllers: str = ""
     num_threads: int = 1

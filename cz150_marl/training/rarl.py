@@ -134,6 +134,10 @@ class Trainer:
             self.env, policy, frames_per_batch=self.cfg.train.n_envs * self.cfg.ppo.n_steps,
             total_frames=-1, exploration_type=ExplorationType.RANDOM,
             auto_register_policy_transforms=False,
+            # no trajectory ids (unused), no per-step policy output checks, optionally the
+            # policy compiled: 2.5 -> 1.7 ms per 8-env step at the paper config
+            track_traj_ids=False, trust_policy=True,
+            compile_policy=bool(self.cfg.train.compile_policy),
         )
         self._iter = iter(self._collector)
         self._episode_return.zero_()
