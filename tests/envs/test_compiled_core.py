@@ -1,0 +1,27 @@
+"""The compiled core step (the training default, ``train.compile_env``) equals the eager one."""
+
+from __future__ import annotations
+
+import torch
+
+from cz150_marl.envs.config import EnvConfig
+from cz150_marl.envs.core import GameCore
+
+
+def test_compiled_step_matches_eager() -> None:
+    cfg = EnvConfig(uncertainty="adversarial")
+    eager, compiled = GameCore(cfg), GameCore(cfg, compile=True)
+    n = 3
+    seeds, episodes = torch.arange(n), torch.zeros(n, dtype=torch.long)
+    s_e = eager.initial_state(seeds, episodes)
+    s_c = compiled.initial_state(seeds, episodes)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(4):
+        a = torch.rand(n, 4, generator=g) * 2 - 1
+        b = torch.rand(n, 6, generator=g) * 2 - 1
+        s_e, out_e = eager.step(s_e, a, b)
+        s_c, out_c = compiled.step(s_c, a, b)
+        for key in ("aircraft", "adversary", "reward", "path_error", "delta_c"):
+            torch.testing.assert_close(out_c[key], out_e[key], rtol=1e-4, atol=1e-5)
+        torch.testing.assert_close(s_c["x"], s_e["x"], rtol=1e-4, atol=1e-4)
+        assert torch.equal(out_c["terminated"], out_e["terminated"])
