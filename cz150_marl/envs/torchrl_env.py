@@ -193,11 +193,11 @@ class Cz150TorchRLEnv(EnvBase):
             "truncated": truncated.view(n, 1),
         }
         sign = {"aircraft": 1.0, "adversary": -1.0}
-        for g in self.groups:
+        info_td = TensorDict({k: v.unsqueeze(1) for k, v in info.items()}, batch_size=(n, 1))
+        for i, g in enumerate(self.groups):
             entry = {
                 "observation": obs[g].to(torch.float32).unsqueeze(1),
-                "info": TensorDict({k: v.unsqueeze(1) for k, v in info.items()},
-                                   batch_size=(n, 1)),
+                "info": info_td if i == 0 else info_td.copy(),  # shallow: same tensors
                 "done": done.view(n, 1, 1), "terminated": terminated.view(n, 1, 1),
                 "truncated": truncated.view(n, 1, 1),
             }
@@ -266,7 +266,7 @@ class Cz150TorchRLEnv(EnvBase):
             if not torch.isfinite(a).all():
                 raise ValueError(f"action of agent {g!r} contains non-finite values")
             actions[g] = a.reshape(n, -1).to(self.core.dtype)
-        ctx = self._context(self._last_obs)
+        ctx = self._context(self._last_obs) if self.opponents else {}
         for g, pol in self.opponents.items():
             a = _call_fixed(pol, self._last_obs[g], ctx)
             a = torch.as_tensor(a, device=self.device).reshape(n, self.core.act_dim[g])
