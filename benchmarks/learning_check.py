@@ -79,6 +79,8 @@ def main() -> None:
     res = evaluate(run_dir, args.trials, args.seed)
     tr, zero = res["trained"], res["zero"]
     ok = tr["full_mpe_mean"] < (1.0 - args.margin) * zero["full_mpe_mean"]
+    if args.skip_train:
+        overrides = ["(not trained here)"]
     summary = {"run_dir": str(run_dir), "overrides": overrides, "train_s": round(train_s, 1),
                "trials": args.trials, "trained": tr, "zero": zero, "passed": ok}
     if args.json:
