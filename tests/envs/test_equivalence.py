@@ -21,15 +21,6 @@ NO_TERMINATION = dict(max_path_error=1e9, min_airspeed=0.0, max_airspeed=1e9,
                       max_roll_deg=1e6, max_pitch_deg=1e6)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    # batch-1 eager torch is latency bound: a second thread only adds contention
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def action_table(agents, n_steps, scale, seed=0):
     """Seeded actions A[agent][env, episode % 2, step] (float32)."""
     rng = np.random.default_rng(seed)

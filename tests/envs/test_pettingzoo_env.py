@@ -29,15 +29,6 @@ QUIET = dict(
 )
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    # batch-1 eager torch is latency bound: a second thread only adds contention
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def random_actions(env, rng, scale=1.0):
     return {a: (scale * rng.uniform(-1, 1, env.action_space(a).shape)).astype(np.float32)
             for a in env.agents}

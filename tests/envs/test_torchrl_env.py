@@ -16,14 +16,6 @@ MODES = ("adversarial", "stochastic", "none")
 SHORT = dict(kappas=(0.02,), gammas=(0.0,))
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def set_actions(env, td, gen, scale=1.0):
     for g in env.groups:
         dim = env.core.act_dim[g]

@@ -1,0 +1,16 @@
+"""Suite-wide test settings."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _one_thread():
+    """One torch thread: the suite's small eager tensors are latency bound, and a second thread
+    only spins against the other tests' processes on a 2-core machine."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
