@@ -1,6 +1,7 @@
 """Does training learn? A short run, then its aircraft vs the zero-action controller.
 
-Trains a short run with ``train.py`` (default: ``experiment=fast train.n_iter=40``, RARL; pass
+Trains a short run with ``train.py`` (default: ``experiment=fast train.n_iter=150``, RARL, ~4 min
+of training on 2 cores; pass
 other Hydra overrides after ``--``), then evaluates its final aircraft policy and the zero-action
 controller (reference inputs delta_cmd_ref only) on the same ``--trials`` trials under
 stochastic uncertainty with full disturbances (common random numbers), and prints both mean
@@ -69,7 +70,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for train.py")
     args = ap.parse_args()
-    overrides = args.overrides or ["experiment=fast", "train.n_iter=40"]
+    overrides = args.overrides or ["experiment=fast", "train.n_iter=150"]
     run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix="learning_check_"))
     t0 = time.perf_counter()
     if not args.skip_train:
