@@ -180,9 +180,9 @@ class Trainer:
         acc = torch.zeros(5)
         steps = 0
         for _ in range(p.n_epochs):
-            perm = torch.randperm(n, device=data.device)
+            shuffled = data[torch.randperm(n, device=data.device)]  # one gather per epoch
             for i in range(n_mb):
-                sub = data[perm[i * mbs:(i + 1) * mbs]]
+                sub = shuffled[i * mbs:(i + 1) * mbs]
                 acc += torch.stack(self._update_step[g](sub))
                 steps += 1
         acc /= max(steps, 1)
