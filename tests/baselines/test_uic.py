@@ -303,7 +303,7 @@ def test_disturbed_stochastic_flights_complete() -> None:
     """Full SPEC 5 disturbances (wind, Dryden, noise, delay, initial offset) and stochastic
     Delta_C: a sample of 20 trials flies to the end. Known shortfall of the shipped set: 1 of
     these 20 (seed 1015) departs in roll at its first turn (aileron clip binding), so the test
-    allows one failure; see docs/uic.md."""
+    allows one failure; see the README, "Switched UIC baseline"."""
     from cz150_marl.envs.config import EnvConfig
     from cz150_marl.evaluation.trials import trial_seeds
 
