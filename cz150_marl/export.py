@@ -711,7 +711,7 @@ def _versions() -> dict[str, str]:
 
 def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_path: Path,
                   parity: dict[str, Any] | None) -> dict[str, Any]:
-    """Everything a flight computer needs next to the ONNX file (see the README, "Flight-ready export")."""
+    """Everything a flight computer needs next to the ONNX file (README: "Flight-ready export")."""
     offset, scale = observation_normaliser(core)
     cfg = run.cfg
     units = (list(TRACKING_UNITS) + list(_CMD_UNITS) * 2 + ["-"] * 4 + ["1/m", "rad"])
