@@ -206,6 +206,26 @@ class GameCore:
         return out
 
     @staticmethod
+    def policy_context(obs: dict[str, torch.Tensor], state: dict[str, torch.Tensor]
+                       ) -> dict[str, torch.Tensor]:
+        """What a fixed policy with ``uses_context = True`` receives besides its observation.
+
+        ``tracking_error`` (B, 13) raw y_meas - y_ref (``TRACKING_NAMES``), ``cmd_ref`` (B, 4)
+        delta_cmd_ref, ``kappa`` / ``gamma`` (B,) of the current segment, ``t`` (B,) step in the
+        episode, ``segment_start`` (B,) bool, true at the episode's first step.
+        """
+        return {"tracking_error": obs["tracking_error"], "cmd_ref": obs["cmd_ref"],
+                "kappa": obs["kappa"], "gamma": obs["gamma"], "t": state["t"],
+                "segment_start": state["t"] == 0}
+
+    @staticmethod
+    def call_policy(policy, obs: torch.Tensor, context: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``policy(obs)``, or ``policy(obs, context)`` if it sets ``uses_context``."""
+        if getattr(policy, "uses_context", False):
+            return policy(obs, context)
+        return policy(obs)
+
+    @staticmethod
     def scatter(old: dict[str, torch.Tensor], new: dict[str, torch.Tensor], index: torch.Tensor
                 ) -> dict[str, torch.Tensor]:
         """``old`` with rows ``index`` (K,) replaced by the K rows of ``new`` (a new dict)."""

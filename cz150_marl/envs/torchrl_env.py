@@ -50,14 +50,6 @@ INFO_KEYS: dict[str, tuple[int, ...]] = {
 FixedPolicy = Callable[..., torch.Tensor]
 
 
-def _call_fixed(policy: FixedPolicy, obs: torch.Tensor, context: dict[str, torch.Tensor]
-                ) -> torch.Tensor:
-    """Call a fixed opponent: ``policy(obs)`` or, if it sets ``uses_context``, with context."""
-    if getattr(policy, "uses_context", False):
-        return policy(obs, context)
-    return policy(obs)
-
-
 def info_from_out(out: Mapping[str, torch.Tensor], dtype: torch.dtype,
                   keys: Sequence[str] = tuple(INFO_KEYS)) -> dict[str, torch.Tensor]:
     """Collect the ``keys`` (default all ``INFO_KEYS``) of a core step output as float tensors."""
@@ -177,12 +169,6 @@ class Cz150TorchRLEnv(EnvBase):
             return torch.as_tensor(value, dtype=self.core.dtype, device=self.device).expand(n, 3)
         return torch.full((n,), int(value), dtype=torch.long, device=self.device)
 
-    def _context(self, obs: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        assert self._state is not None
-        return {"tracking_error": obs["tracking_error"], "cmd_ref": obs["cmd_ref"],
-                "kappa": obs["kappa"], "gamma": obs["gamma"], "t": self._state["t"],
-                "segment_start": self._state["t"] == 0}
-
     def _pack(self, obs: Mapping[str, torch.Tensor], info: Mapping[str, torch.Tensor],
               reward: torch.Tensor | None, terminated: torch.Tensor, truncated: torch.Tensor
               ) -> TensorDict:
@@ -266,9 +252,9 @@ class Cz150TorchRLEnv(EnvBase):
             if not torch.isfinite(a).all():
                 raise ValueError(f"action of agent {g!r} contains non-finite values")
             actions[g] = a.reshape(n, -1).to(self.core.dtype)
-        ctx = self._context(self._last_obs) if self.opponents else {}
+        ctx = GameCore.policy_context(self._last_obs, self._state) if self.opponents else {}
         for g, pol in self.opponents.items():
-            a = _call_fixed(pol, self._last_obs[g], ctx)
+            a = GameCore.call_policy(pol, self._last_obs[g], ctx)
             a = torch.as_tensor(a, device=self.device).reshape(n, self.core.act_dim[g])
             if not torch.isfinite(a).all():
                 raise ValueError(f"fixed policy for agent {g!r} returned non-finite actions")

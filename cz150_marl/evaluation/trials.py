@@ -65,21 +65,6 @@ def trial_patterns(core: GameCore, n_trials: int, mode: str) -> torch.Tensor | N
     raise ValueError(f"evaluation.patterns must be 'random' or 'cycle', got {mode!r}")
 
 
-def _call(policy: Callable[..., torch.Tensor], obs: torch.Tensor, ctx: Mapping[str, Any]
-          ) -> torch.Tensor:
-    if getattr(policy, "uses_context", False):
-        return policy(obs, ctx)
-    return policy(obs)
-
-
-def _context(obs: Mapping[str, torch.Tensor], state: Mapping[str, torch.Tensor]
-             ) -> dict[str, torch.Tensor]:
-    """Context for ``uses_context`` policies (same keys as ``Cz150TorchRLEnv._context``)."""
-    return {"tracking_error": obs["tracking_error"], "cmd_ref": obs["cmd_ref"],
-            "kappa": obs["kappa"], "gamma": obs["gamma"], "t": state["t"],
-            "segment_start": state["t"] == 0}
-
-
 def _reset(policy: Any, mask: torch.Tensor) -> None:
     if policy is not None and hasattr(policy, "reset"):
         policy.reset(mask)
@@ -147,12 +132,13 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
     cols: dict[str, np.ndarray] = {}
     with torch.no_grad():
         while bool(live.any()):
-            ctx = _context(obs, state)
-            a = torch.as_tensor(_call(policy, obs["aircraft"], ctx), device=dev)
+            ctx = GameCore.policy_context(obs, state)
+            a = torch.as_tensor(GameCore.call_policy(policy, obs["aircraft"], ctx), device=dev)
             a = a.reshape(b, 4).to(dtype)
             adv = None
             if adversarial:
-                adv = torch.as_tensor(_call(adversary, obs["adversary"], ctx), device=dev)
+                adv = GameCore.call_policy(adversary, obs["adversary"], ctx)
+                adv = torch.as_tensor(adv, device=dev)
                 adv = adv.reshape(b, 6).to(dtype)
             new, out = core.step(state, a, adv)
             finite = torch.isfinite(new["x"]).all(-1)
@@ -251,12 +237,13 @@ def record_episode(core: GameCore, policy: Callable[..., torch.Tensor], seed: in
     step = core._step  # eager: a batch of one is not worth compiling
     with torch.no_grad():
         for _ in range(int(core.n_steps[p_idx])):
-            ctx = _context(obs, state)
-            a = torch.as_tensor(_call(policy, obs["aircraft"], ctx), device=dev)
+            ctx = GameCore.policy_context(obs, state)
+            a = torch.as_tensor(GameCore.call_policy(policy, obs["aircraft"], ctx), device=dev)
             a = a.reshape(1, 4).to(dtype)
             adv = None
             if adversarial:
-                adv = torch.as_tensor(_call(adversary, obs["adversary"], ctx), device=dev)
+                adv = GameCore.call_policy(adversary, obs["adversary"], ctx)
+                adv = torch.as_tensor(adv, device=dev)
                 adv = adv.reshape(1, 6).to(dtype)
             crefs.append(obs["cmd_ref"][0])
             state, obs = step(state, a, adv)
