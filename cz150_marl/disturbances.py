@@ -171,13 +171,16 @@ class DrydenModel:
         return n @ torch.as_tensor(lp.T, dtype=n.dtype, device=n.device)
 
 
-def sample_wind(key: torch.Tensor, cfg: DisturbanceConfig, dtype: torch.dtype) -> torch.Tensor:
+def sample_wind(key: torch.Tensor, cfg: DisturbanceConfig, dtype: torch.dtype,
+                u: torch.Tensor | None = None) -> torch.Tensor:
     """Steady horizontal wind (B, 3) NED [m/s], per episode.
 
     Magnitude U[wind_speed] and direction U[wind_heading] degrees; the wind *velocity* points
-    along the heading (0 deg = towards north). Zero when ``cfg.wind`` is false.
+    along the heading (0 deg = towards north). Zero when ``cfg.wind`` is false. ``u`` (B, 2):
+    the episode's uniforms of channels ``CH_RESET`` + 0, 1 if already drawn (else drawn here).
     """
-    u = rng.uniform(key, torch.full_like(key, -1), rng.CH_RESET, 2, dtype)
+    if u is None:
+        u = rng.uniform(key, torch.full_like(key, -1), rng.CH_RESET, 2, dtype)
     speed = cfg.wind_speed[0] + (cfg.wind_speed[1] - cfg.wind_speed[0]) * u[:, 0]
     heading = torch.deg2rad(cfg.wind_heading[0] + (cfg.wind_heading[1] - cfg.wind_heading[0])
                             * u[:, 1])

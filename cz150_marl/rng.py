@@ -24,7 +24,8 @@ _MASK = 0xFFFFFFFF
 CH_DRYDEN = 0  # 5 normals
 CH_SENSOR = 16  # 13 normals
 CH_STOCHASTIC = 48  # 6 uniforms
-CH_RESET = 64  # reset draws (pattern, wind, delay, offsets)
+CH_RESET = 64  # reset draws: wind +0..1, pattern/delay +2..3, offsets +8..31, Dryden +40..49
+N_RESET = 50  # channels of the reset block
 
 
 def _mul32(h: torch.Tensor, c: int) -> torch.Tensor:
@@ -69,6 +70,16 @@ def uniform(key: torch.Tensor, step: torch.Tensor, channel: int, n: int,
 def normal(key: torch.Tensor, step: torch.Tensor, channel: int, n: int,
            dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """Standard normal draws (B, n) by Box-Muller from 2n uniforms of channels channel.."""
-    u = uniform(key, step, channel, 2 * n, dtype)
-    u1, u2 = u[..., :n], u[..., n:]
+    return box_muller(uniform(key, step, channel, 2 * n, dtype))
+
+
+def box_muller(u: torch.Tensor) -> torch.Tensor:
+    """Standard normals (..., n) from uniforms (..., 2n): the first half radii, the second angles.
+
+    ``normal(key, step, c, n)`` is ``box_muller(u[..., c - c0 : c - c0 + 2n])`` of a wider
+    ``u = uniform(key, step, c0, m)`` block (channels are hashed independently), which is how
+    a reset draws all its numbers in one pass.
+    """
+    n = u.shape[-1] // 2
+    u1, u2 = u[..., :n], u[..., n:2 * n]
     return torch.sqrt(-2.0 * torch.log(u1)) * torch.cos((2.0 * math.pi) * u2)

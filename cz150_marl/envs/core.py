@@ -85,8 +85,9 @@ class GameCore:
     Args:
         config: game settings. aircraft: aircraft parameters (default CZ-150).
         device: torch device of every tensor.
-        compile: wrap :meth:`step` in ``torch.compile`` (10-20 s to compile on first use;
-            5-20x faster after).
+        compile: wrap :meth:`step` in ``torch.compile`` (static shapes) and :meth:`fresh` in
+            a dynamic-batch ``torch.compile`` (together ~60-90 s to compile on first use, a
+            few seconds from the inductor cache; 4-20x faster after).
     """
 
     def __init__(self, config: EnvConfig | None = None, aircraft: AircraftParams | None = None,
@@ -127,6 +128,10 @@ class GameCore:
         self.obs_dim = {"aircraft": 27, "adversary": 19}
         self.act_dim = {"aircraft": 4, "adversary": 6}
         self.step = torch.compile(self._step, dynamic=False) if compile else self._step
+        self._compiled = bool(compile)
+        # one kernel for every batch size >= 2 (a single env is padded to two, see fresh());
+        # only the batch dimension of the inputs is dynamic (marked per call), constants static
+        self._fresh = torch.compile(self._fresh_eager) if compile else self._fresh_eager
 
     # ------------------------------------------------------------------ reset
     def initial_state(
@@ -152,8 +157,9 @@ class GameCore:
         episode = episode.to(dev, torch.long)
         b = seed.shape[0]
         key = rng.episode_key(seed, episode)
-        minus1 = torch.full_like(key, -1)
-        u = rng.uniform(key, minus1, rng.CH_RESET + 2, 2, dt)
+        # every reset draw in one hash pass (channel blocks of rng.CH_RESET)
+        ur = rng.uniform(key, torch.full_like(key, -1), rng.CH_RESET, rng.N_RESET, dt)
+        u = ur[:, 2:4]
         if pattern is None:
             pattern = (u[:, 0] * self.n_patterns).long().clamp(max=self.n_patterns - 1)
         pattern = pattern.to(dev, torch.long)
@@ -161,20 +167,20 @@ class GameCore:
             delay = (u[:, 1] * (self.max_delay + 1)).long().clamp(max=self.max_delay)
         delay = delay.to(dev, torch.long)
         if wind is None:
-            wind = sample_wind(key, self.cfg.disturbances, dt)
+            wind = sample_wind(key, self.cfg.disturbances, dt, ur[:, 0:2])
         wind = wind.to(dev, dt)
         ref = self.bank.lookup(pattern, torch.zeros(b, dtype=dt, device=dev))
         x = ref.state.clone()
         x[:, S.POS] = ref.position
         x[:, 8] = ref.psi
-        n = rng.normal(key, minus1, rng.CH_RESET + 8, 12, dt)
+        n = rng.box_muller(ur[:, 8:32])
         oc = self.cfg.initial_offset
         x[:, S.POS] += oc.position * n[:, 0:3]
         x[:, S.VEL] += oc.velocity * n[:, 3:6]
         x[:, S.EULER] += oc.attitude * n[:, 6:9]
         x[:, S.RATES] += oc.rates * n[:, 9:12]
         if self.cfg.disturbances.turbulence:
-            turb = self.dryden.initial_state(rng.normal(key, minus1, rng.CH_RESET + 40, 5, dt))
+            turb = self.dryden.initial_state(rng.box_muller(ur[:, 40:50]))
         else:
             turb = torch.zeros(b, 5, dtype=dt, device=dev)
         cmd = ref.delta_cmd.clone()
@@ -194,6 +200,34 @@ class GameCore:
             "seed": seed,
             "episode": episode,
         }
+
+    def fresh(self, seed: torch.Tensor, episode: torch.Tensor,
+              pattern: torch.Tensor | None = None, wind: torch.Tensor | None = None,
+              delay: torch.Tensor | None = None
+              ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """:meth:`initial_state` and its :meth:`observe` in one call (what a reset needs).
+
+        Same arguments as :meth:`initial_state`. With ``compile=True`` this runs one
+        dynamic-batch compiled kernel for any number of envs (resets touch a varying subset
+        of a batch, so a static-shape compile would recompile per size); a batch of one is
+        padded to two so that size 1 needs no second compile.
+        """
+        if not self._compiled:
+            return self._fresh(seed, episode, pattern, wind, delay)
+        b = seed.shape[0]
+        args = [None if v is None else (torch.cat((v, v)) if b == 1 else v)
+                for v in (seed, episode, pattern, wind, delay)]
+        for v in args:
+            if v is not None:
+                torch._dynamo.mark_dynamic(v, 0)
+        st, obs = self._fresh(*args)
+        if b == 1:
+            return {k: v[:1] for k, v in st.items()}, {k: v[:1] for k, v in obs.items()}
+        return st, obs
+
+    def _fresh_eager(self, seed, episode, pattern, wind, delay):
+        state = self.initial_state(seed, episode, pattern=pattern, wind=wind, delay=delay)
+        return state, self.observe(state)
 
     @staticmethod
     def merge(old: dict[str, torch.Tensor], new: dict[str, torch.Tensor], mask: torch.Tensor

@@ -325,12 +325,11 @@ class Cz150ParallelEnv(ParallelEnv):
                 self._seed = int(np.random.SeedSequence().entropy % (2**31))
             self._episode += 1
         over = self._override(options or {})
-        self._state = self.core.initial_state(
+        self._state, out = self.core.fresh(
             torch.tensor([self._seed], dtype=torch.long, device=self.device),
             torch.tensor([self._episode], dtype=torch.long, device=self.device),
             **over,
         )
-        out = self.core.observe(self._state)
         obs, info = self._numpy_out({**self.core.zero_info(1), **out})
         self.agents = list(self.possible_agents)
         self._flown = []

@@ -200,15 +200,24 @@ class Cz150TorchRLEnv(EnvBase):
             mask = tensordict.get("_reset").reshape(n, -1).any(-1)
         if self._state is None or mask is None:
             mask = torch.ones(n, dtype=torch.bool, device=self.device)
+        return self._reset_envs(mask)
+
+    def _reset_envs(self, mask: torch.Tensor) -> TensorDict:
+        """Start new episodes where ``mask`` (N,) is set; outputs for all N envs.
+
+        The envs not being reset keep their last observation, info and flags, so the result can
+        replace the root of a step's output wholesale.
+        """
+        n = self.batch_size[0]
         self._episodes = torch.where(mask, self._episodes + 1, self._episodes)
         over = {k: self._override(k) for k in ("pattern", "wind", "delay")}
         full = self._state is None or bool(mask.all())
         if full:
-            self._state = self.core.initial_state(self._seeds, self._episodes, **over)
+            self._state, new_obs = self.core.fresh(self._seeds, self._episodes, **over)
             idx = None
         else:  # fresh states only for the envs being reset (draws are per env: same result)
             idx = mask.nonzero().squeeze(-1)
-            fresh = self.core.initial_state(
+            fresh, new_obs = self.core.fresh(
                 self._seeds[idx], self._episodes[idx],
                 **{k: None if v is None else v[idx] for k, v in over.items()},
             )
@@ -216,7 +225,6 @@ class Cz150TorchRLEnv(EnvBase):
         for pol in self.opponents.values():
             if hasattr(pol, "reset"):
                 pol.reset(mask)
-        new_obs = self.core.observe(fresh if idx is not None else self._state)
         k = n if idx is None else int(idx.shape[0])
         new_info = info_from_out({**self.core.zero_info(k), "path_error": new_obs["path_error"]},
                                  torch.float32, self.info_keys)
@@ -231,6 +239,27 @@ class Cz150TorchRLEnv(EnvBase):
             trunc = self._last_flags[1].index_fill(0, idx, False)
         self._remember(obs, info, term, trunc)
         return self._pack(obs, info, None, term, trunc)
+
+    def _step_and_maybe_reset(self, tensordict: TensorDictBase
+                              ) -> tuple[TensorDictBase, TensorDictBase]:
+        """Step, then restart the finished sub-envs in one pass (what collectors call).
+
+        Gives what :meth:`EnvBase.step_and_maybe_reset` gives -- ``tensordict`` with the step's
+        result under ``"next"``, and the root for the next step with fresh episodes where one
+        ended -- without TorchRL's generic partial-reset path (a ``_reset`` mask, a reset call
+        and a masked ``where`` over the whole TensorDict), which cost more than the physics at
+        1024 envs. Inputs carrying ``"_step"`` or a preset ``"next"`` take the generic path.
+        """
+        if tensordict.device != self.device:
+            tensordict = tensordict.to(self.device)
+        if "_step" in tensordict.keys() or "next" in tensordict.keys():
+            return super()._step_and_maybe_reset(tensordict)
+        tensordict = self.step(tensordict)
+        tensordict_ = self._step_mdp(tensordict)
+        done = tensordict.get(("next", "done")).reshape(-1)
+        if bool(done.any()):
+            tensordict_.update(self._reset_envs(done))
+        return tensordict, tensordict_
 
     def _remember(self, obs: dict[str, torch.Tensor], info: dict[str, torch.Tensor],
                   terminated: torch.Tensor, truncated: torch.Tensor) -> None:

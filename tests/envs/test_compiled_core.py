@@ -25,3 +25,22 @@ def test_compiled_step_matches_eager() -> None:
             torch.testing.assert_close(out_c[key], out_e[key], rtol=1e-4, atol=1e-5)
         torch.testing.assert_close(s_c["x"], s_e["x"], rtol=1e-4, atol=1e-4)
         assert torch.equal(out_c["terminated"], out_e["terminated"])
+
+
+def test_compiled_fresh_matches_eager_at_any_batch() -> None:
+    """The dynamic-batch compiled reset (initial state + observation) equals the eager one."""
+    cfg = EnvConfig(uncertainty="adversarial")
+    eager, compiled = GameCore(cfg), GameCore(cfg, compile=True)
+    for n in (1, 2, 5):  # 1 is padded to 2 internally; 5 reuses the same kernel
+        seeds, episodes = torch.arange(n) + 11, torch.arange(n) % 3
+        s_e, o_e = eager.fresh(seeds, episodes)
+        s_c, o_c = compiled.fresh(seeds, episodes)
+        assert s_c.keys() == s_e.keys() and o_c.keys() == o_e.keys()
+        for key, v in s_e.items():
+            assert s_c[key].shape == v.shape, key
+            if v.is_floating_point():
+                torch.testing.assert_close(s_c[key], v, rtol=1e-5, atol=1e-4)
+            else:
+                assert torch.equal(s_c[key], v), key
+        for key in ("aircraft", "adversary", "path_error"):
+            torch.testing.assert_close(o_c[key], o_e[key], rtol=1e-4, atol=1e-5)
