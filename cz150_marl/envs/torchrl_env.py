@@ -174,23 +174,27 @@ class Cz150TorchRLEnv(EnvBase):
               ) -> TensorDict:
         n = self.batch_size[0]
         done = terminated | truncated
+        # Every entry is built here with the right shape, dtype and device, so the
+        # TensorDicts skip per-entry validation (the packing is on the per-step hot path).
+        new = getattr(TensorDict, "_new_unsafe", TensorDict)
         data: dict[str, Any] = {
             "done": done.view(n, 1), "terminated": terminated.view(n, 1),
             "truncated": truncated.view(n, 1),
         }
         sign = {"aircraft": 1.0, "adversary": -1.0}
-        info_td = TensorDict({k: v.unsqueeze(1) for k, v in info.items()}, batch_size=(n, 1))
-        for i, g in enumerate(self.groups):
+        bs1, bs = torch.Size((n, 1)), torch.Size((n,))
+        info_src = {k: v.unsqueeze(1) for k, v in info.items()}
+        for g in self.groups:
             entry = {
                 "observation": obs[g].to(torch.float32).unsqueeze(1),
-                "info": info_td if i == 0 else info_td.copy(),  # shallow: same tensors
+                "info": new(dict(info_src), batch_size=bs1, device=self.device),
                 "done": done.view(n, 1, 1), "terminated": terminated.view(n, 1, 1),
                 "truncated": truncated.view(n, 1, 1),
             }
             if reward is not None:
                 entry["reward"] = (sign[g] * reward).to(torch.float32).view(n, 1, 1)
-            data[g] = TensorDict(entry, batch_size=(n, 1))
-        return TensorDict(data, batch_size=(n,), device=self.device)
+            data[g] = new(entry, batch_size=bs1, device=self.device)
+        return new(data, batch_size=bs, device=self.device)
 
     # ------------------------------------------------------------ reset / step
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
@@ -254,7 +258,8 @@ class Cz150TorchRLEnv(EnvBase):
             tensordict = tensordict.to(self.device)
         if "_step" in tensordict.keys() or "next" in tensordict.keys():
             return super()._step_and_maybe_reset(tensordict)
-        tensordict = self.step(tensordict)
+        self._assert_tensordict_shape(tensordict)
+        tensordict.set("next", self._step(tensordict))  # complete: no _step_proc_data needed
         tensordict_ = self._step_mdp(tensordict)
         done = tensordict.get(("next", "done")).reshape(-1)
         if bool(done.any()):

@@ -41,6 +41,12 @@ from cz150_marl.envs.torchrl_env import Cz150TorchRLEnv
 from cz150_marl.training.checkpoint import atomic_save, load_file, rng_state, set_rng_state
 from cz150_marl.training.config import RunConfig
 from cz150_marl.training.models import make_actor, make_critic, policy_net, save_policy
+from cz150_marl.training.update import (
+    compiled_update_step,
+    eager_update_step,
+    init_adam_state,
+    loss_keys,
+)
 
 __all__ = ["Trainer", "CHECKPOINT_VERSION"]
 
@@ -143,25 +149,8 @@ class Trainer:
         self._episode_return.zero_()
 
     def _make_update_step(self, g: str):
-        loss_module, optim = self.loss[g], self.optim[g]
-        params = list(self.actor[g].parameters()) + list(self.critic[g].parameters())
-        max_norm = self.cfg.ppo.max_grad_norm
-
-        def update(sub: TensorDictBase) -> tuple[torch.Tensor, ...]:
-            out = loss_module(sub)
-            total = out["loss_objective"] + out["loss_critic"]
-            if "loss_entropy" in out.keys():
-                total = total + out["loss_entropy"]
-            total.backward()
-            gn = torch.nn.utils.clip_grad_norm_(params, max_norm)
-            optim.step()
-            optim.zero_grad(set_to_none=False)
-            return (out["loss_objective"].detach(), out["loss_critic"].detach(),
-                    out["kl_approx"].detach(), out["clip_fraction"].detach(), gn.detach())
-
-        if self.cfg.train.compile_update:
-            return torch.compile(update)
-        return update
+        make = compiled_update_step if self.cfg.train.compile_update else eager_update_step
+        return make(self.loss[g], self.optim[g], g, self.cfg.ppo.max_grad_norm)
 
     # ---------------------------------------------------------------- updates
     def ppo_update(self, g: str, batch: TensorDictBase) -> dict[str, float]:
@@ -171,8 +160,7 @@ class Trainer:
             self.gae[g](batch)
         # Only what ClipPPOLoss reads: indexing the full rollout (next states, infos, the other
         # group) per minibatch would dominate the update.
-        keys = [(g, k) for k in ("observation", "action", "action_log_prob", "advantage",
-                                 "value_target", "state_value")]
+        keys = loss_keys(g)
         data = batch.reshape(-1).select(*keys).contiguous()
         n = data.shape[0]
         mbs = p.minibatch_size
@@ -180,10 +168,11 @@ class Trainer:
         acc = torch.zeros(5)
         steps = 0
         for _ in range(p.n_epochs):
-            shuffled = data[torch.randperm(n, device=data.device)]  # one gather per epoch
+            perm = torch.randperm(n, device=data.device)
+            shuffled = [data.get(k)[perm] for k in keys]  # one gather per epoch
             for i in range(n_mb):
-                sub = shuffled[i * mbs:(i + 1) * mbs]
-                acc += torch.stack(self._update_step[g](sub))
+                sub = [t[i * mbs:(i + 1) * mbs] for t in shuffled]
+                acc += torch.stack(self._update_step[g](*sub))
                 steps += 1
         acc /= max(steps, 1)
         value = batch.get((g, "state_value")).reshape(-1)
@@ -265,6 +254,8 @@ class Trainer:
                 self.critic[g].load_state_dict(blob["critic"][g])
             for g, o in self.optim.items():
                 o.load_state_dict(blob["optim"][g])
+                if self.cfg.train.compile_update:
+                    init_adam_state(o)  # state the compiled step reads (if none was saved)
         except (KeyError, RuntimeError) as exc:
             raise ValueError(f"{path}: checkpoint does not match this configuration "
                              f"({type(exc).__name__}: {exc})") from exc
