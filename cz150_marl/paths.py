@@ -311,7 +311,17 @@ class PathBank:
         self.window_back, self.window_ahead = float(window_back), float(window_ahead)
         self.n_back = int(math.ceil(window_back / ds))
         self.window = self.n_back + int(math.ceil(window_ahead / ds)) + 1
-        dense = [p.dense(ds) for p in self.paths]
+        # Each pattern is a closed loop (T2 ends where S1 starts, heading included), so the
+        # table holds two laps: lap 1 as sampled (rows every ds, the last at s = length) and
+        # lap 2 its copy shifted by the closure, so a virtual vehicle that runs ahead of the
+        # nominal schedule follows S1 again instead of the reference freezing at the end.
+        dense = []
+        for path in self.paths:
+            lap = path.dense(ds)
+            again = lap[1:].copy()
+            again[:, _X:_Z + 1] += path.closure_error()
+            again[:, _PSI] += float(lap[-1, _PSI] - lap[0, _PSI])
+            dense.append(np.vstack([lap, again]))
         n_max = max(d.shape[0] for d in dense)
         table = np.stack([np.vstack([d, np.repeat(d[-1:], n_max - d.shape[0], 0)]) for d in dense])
         seg_starts = np.array([[s.s_start for s in p.segments] for p in self.paths])
@@ -323,8 +333,9 @@ class PathBank:
         def t(a: np.ndarray, dt: torch.dtype = dtype) -> torch.Tensor:
             return torch.as_tensor(a, dtype=dt, device=device)
 
-        self.table = t(table)  # (P, n_max, 8)
-        self.n_samples = t(np.array([d.shape[0] for d in dense]), torch.long)  # (P,)
+        self.table = t(table)  # (P, n_max, 8): two laps per pattern
+        self.n_samples = t(np.array([(d.shape[0] + 1) // 2 for d in dense]), torch.long)  # lap 1
+        self.n_rows = 2 * self.n_samples - 1  # (P,) rows of both laps
         self.lengths = t(np.array([p.length for p in self.paths]))  # (P,)
         self.seg_starts = t(seg_starts)  # (P, 4)
         self.seg_state = t(seg_state)  # (P, 4, 16)
@@ -348,18 +359,28 @@ class PathBank:
         raise ValueError(f"unknown pattern ({kappa}, {gamma}); known: {self.patterns}")
 
     def lookup(self, pattern: torch.Tensor, s: torch.Tensor) -> PathLookup:
-        """Reference quantities at arc length s (B,) of patterns ``pattern`` (B,) long."""
-        s = torch.minimum(torch.clamp(s, min=0.0), self.lengths[pattern])
-        f = s / self.ds
-        i0 = torch.minimum(f.floor().long(), self.n_samples[pattern] - 2).clamp(min=0)
-        # Rows sit every ds except the last (at s = length): interpolate over the true width.
-        s0 = i0.to(s.dtype) * self.ds
-        width = torch.minimum(s0 + self.ds, self.lengths[pattern]) - s0
-        frac = ((s - s0) / width.clamp(min=1e-9)).clamp(0.0, 1.0).unsqueeze(-1)
+        """Reference quantities at arc length s (B,) of patterns ``pattern`` (B,) long.
+
+        ``s`` beyond the pattern's length continues on a second lap (the loop is closed), up
+        to twice the length.
+        """
+        length = self.lengths[pattern]
+        s = torch.minimum(torch.clamp(s, min=0.0), 2.0 * length)
+        lap = (s > length).to(s.dtype)
+        local = s - lap * length  # arc length within the lap, in [0, length]
+        f = local / self.ds
+        n = self.n_samples[pattern]
+        i_local = torch.minimum(f.floor().long(), n - 2).clamp(min=0)
+        # Rows sit every ds except the last of a lap (at s = length): interpolate over the
+        # true width.
+        s0 = i_local.to(s.dtype) * self.ds
+        width = torch.minimum(s0 + self.ds, length) - s0
+        frac = ((local - s0) / width.clamp(min=1e-9)).clamp(0.0, 1.0).unsqueeze(-1)
+        i0 = i_local + lap.long() * (n - 1)
         r0 = self.table[pattern, i0]
         r1 = self.table[pattern, i0 + 1]
         row = r0 + frac * (r1 - r0)
-        seg = (s.unsqueeze(-1) >= self.seg_starts[pattern, 1:]).sum(-1)
+        seg = (local.unsqueeze(-1) >= self.seg_starts[pattern, 1:]).sum(-1)
         tangent = row[:, _TX:_TZ + 1]
         return PathLookup(
             position=row[:, _X:_Z + 1],
@@ -379,26 +400,36 @@ class PathBank:
         """Virtual vehicle: arc length (B,) of the closest path point near s_prev (SPEC 4).
 
         The closest dense sample in the search window is refined by projecting onto the local
-        tangent, and the result is limited to [s_prev - window_back, length].
+        tangent, and the result is limited to [s_prev - window_back, 2 length] (the second lap
+        of the closed loop, see :meth:`lookup`).
 
         Args:
             pattern: (B,) long pattern indices.
             s_prev: (B,) previous arc length [m].
             position: (B, 3) aircraft NED position [m].
         """
-        base = (s_prev / self.ds).floor().long() - self.n_back
+        length = self.lengths[pattern]
+        n = self.n_samples[pattern]
+        lap = s_prev > length
+        local = torch.where(lap, s_prev - length, s_prev)
+        row = torch.minimum((local / self.ds).floor().long(), n - 1) + lap.long() * (n - 1)
+        base = row - self.n_back
         offs = torch.arange(self.window, device=position.device)
         idx = torch.minimum((base.unsqueeze(-1) + offs).clamp(min=0),
-                            (self.n_samples[pattern] - 1).unsqueeze(-1))
+                            (self.n_rows[pattern] - 1).unsqueeze(-1))
         rows = self.table[pattern.unsqueeze(-1), idx]  # (B, W, 8)
         d2 = ((rows[..., _X:_Z + 1] - position.unsqueeze(1)) ** 2).sum(-1)
         j = d2.argmin(dim=-1, keepdim=True)
         best = rows.gather(1, j.unsqueeze(-1).expand(-1, -1, _NCOL)).squeeze(1)
         i_best = idx.gather(1, j).squeeze(1)
+        # arc length of row i: min(i ds, L) on lap 1, L + min((i - (n - 1)) ds, L) on lap 2
+        second = i_best > n - 1
+        i_lap = torch.where(second, i_best - (n - 1), i_best).to(position.dtype)
+        s_row = torch.minimum(i_lap * self.ds, length) + second.to(position.dtype) * length
         along = ((position - best[:, _X:_Z + 1]) * best[:, _TX:_TZ + 1]).sum(-1)
-        s = i_best.to(position.dtype) * self.ds + along.clamp(-self.ds, self.ds)
+        s = s_row + along.clamp(-self.ds, self.ds)
         s = torch.maximum(s, s_prev - self.window_back)
-        return torch.minimum(s.clamp(min=0.0), self.lengths[pattern])
+        return torch.minimum(s.clamp(min=0.0), 2.0 * length)
 
     @staticmethod
     def path_frame_error(position: torch.Tensor, ref: PathLookup) -> torch.Tensor:

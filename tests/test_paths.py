@@ -233,15 +233,36 @@ def test_lookup_interpolation_is_exact_away_from_kinks(bank, paths):
     np.testing.assert_allclose(ref.psi.numpy(), p.sample(s.numpy())["psi"], atol=1e-10)
 
 
-def test_lookup_clamps_to_the_path(bank, paths):
+def test_lookup_clamps_to_two_laps(bank, paths):
+    """Below 0 the start; beyond the length a second lap; beyond two lengths its end."""
     pattern = torch.tensor([0, 0, 11, 11])
     s = torch.tensor([-5.0, 1e6, 1e6, -1.0], dtype=F64)
     ref = bank.lookup(pattern, s)
     np.testing.assert_allclose(ref.position[0].numpy(), [0, 0, 0], atol=1e-12)
     np.testing.assert_allclose(ref.position[3].numpy(), [0, 0, 0], atol=1e-12)
     assert ref.segment.tolist() == [0, 3, 3, 0]
-    at_end = bank.lookup(pattern[1:3], bank.lengths[pattern[1:3]])
+    at_end = bank.lookup(pattern[1:3], 2.0 * bank.lengths[pattern[1:3]])
     torch.testing.assert_close(ref.position[1:3], at_end.position, rtol=0, atol=0)
+
+
+def test_second_lap_repeats_the_closed_loop(bank, paths):
+    """The patterns are closed loops: s = length + x looks up what s = x does (shifted by the
+    closure error, ~0), segment, trim and heading included, and the virtual vehicle projects
+    across the end onto the second lap instead of stopping at the end point."""
+    pattern = torch.arange(len(paths))
+    length = bank.lengths[pattern]
+    for x in (0.3, 7.0, 150.0):
+        a = bank.lookup(pattern, torch.full_like(length, x))
+        b = bank.lookup(pattern, length + x)
+        closure = torch.tensor(np.stack([p.closure_error() for p in paths]), dtype=F64)
+        torch.testing.assert_close(b.position, a.position + closure, rtol=0, atol=1e-6)
+        torch.testing.assert_close(b.psi, a.psi, rtol=0, atol=1e-6)
+        assert torch.equal(b.segment, a.segment) and torch.equal(b.delta_cmd, a.delta_cmd)
+    # an aircraft 6 m past the end point, on the S1 line: projected there, not onto the end
+    s_prev = length - 2.0
+    ahead = bank.lookup(pattern, length + 6.0).position
+    s = bank.project(pattern, s_prev, ahead)
+    torch.testing.assert_close(s, length + 6.0, rtol=0, atol=1e-3)
 
 
 def test_lookup_at_the_path_end_is_the_end_point(bank, paths):
@@ -378,13 +399,13 @@ def test_projection_never_moves_back_more_than_window_back(bank, paths):
     assert (s_hat <= s_prev + bank.window_ahead + bank.ds + 1e-9).all()
 
 
-def test_projection_clamps_to_the_path_ends(bank):
+def test_projection_clamps_to_the_ends_of_the_two_laps(bank):
     pattern = torch.tensor([0, 0])
     far = torch.tensor([[-50.0, 0.0, 0.0], [1e4, 1e4, 0.0]], dtype=F64)
-    s_prev = torch.tensor([0.0, bank.lengths[0].item()], dtype=F64)
+    s_prev = torch.tensor([0.0, 2.0 * bank.lengths[0].item()], dtype=F64)
     s_hat = bank.project(pattern, s_prev, far)
     assert s_hat[0].item() == 0.0
-    assert 0.0 <= s_hat[1].item() <= bank.lengths[0].item()
+    assert 0.0 <= s_hat[1].item() <= 2.0 * bank.lengths[0].item()
 
 
 # ---------------------------------------------------------------------------------------------
