@@ -301,13 +301,19 @@ class Trainer:
             self.load_checkpoint(last)
             self._truncate_metrics()
         n_iter = self.cfg.train.n_iter
-        bar = None
+        bar, plain_every = None, 1
         if self.cfg.logging.progress:
             from tqdm.auto import tqdm
 
+            # a live bar on a terminal; in a log file (SLURM, nohup) tqdm's carriage returns
+            # would be noise, so there a plain line every ~5 % of the run instead
             bar = tqdm(total=n_iter, initial=self.iteration, desc="RARL", unit="it",
-                       dynamic_ncols=True)
+                       dynamic_ncols=True, disable=None)
+            if bar.disable:
+                bar = None
+                plain_every = max(1, n_iter // 20)
         row: dict[str, Any] = {}
+        t_run = time.perf_counter()
         self._start_collector()
         pending = self._pending
         try:
@@ -340,6 +346,12 @@ class Trainer:
                     self.save_policies()
                     if bar is not None:
                         bar.update(1)
+                    elif self.cfg.logging.progress and (self.iteration % plain_every == 0
+                                                        or self.iteration == n_iter):
+                        err = next((v for k, v in row.items()
+                                    if k.endswith("/path_error_mean")), float("nan"))
+                        print(f"RARL {self.iteration}/{n_iter}  path_err {err:.2f} m  "
+                              f"{time.perf_counter() - t_run:.0f} s", flush=True)
                 else:
                     self.save_checkpoint()
         finally:

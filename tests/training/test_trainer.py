@@ -99,3 +99,16 @@ def test_corrupt_checkpoint_is_named(tmp_path) -> None:
     tr = Trainer(tiny_config(), tmp_path / "run")
     with pytest.raises(ValueError, match="bad.pt"):
         tr.load_checkpoint(bad)
+
+
+def test_progress_without_a_terminal_prints_plain_lines(tmp_path, capsys) -> None:
+    """Under pytest (no tty) tqdm disables itself; the trainer prints a plain line instead."""
+    import dataclasses
+
+    cfg = tiny_config()
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, n_iter=2),
+                              logging=dataclasses.replace(cfg.logging, progress=True))
+    Trainer(cfg, tmp_path).run()
+    out = capsys.readouterr()
+    assert "RARL 1/2" in out.out and "RARL 2/2" in out.out and "path_err" in out.out
+    assert "\r" not in out.err
