@@ -364,19 +364,16 @@ class PathBank:
         ``s`` beyond the pattern's length continues on a second lap (the loop is closed), up
         to twice the length.
         """
-        length = self.lengths[pattern]
+        length, n = self.lengths[pattern], self.n_samples[pattern]
         s = torch.minimum(torch.clamp(s, min=0.0), 2.0 * length)
-        lap = (s > length).to(s.dtype)
-        local = s - lap * length  # arc length within the lap, in [0, length]
-        f = local / self.ds
-        n = self.n_samples[pattern]
-        i_local = torch.minimum(f.floor().long(), n - 2).clamp(min=0)
+        second, local = self._split_laps(s, length)
+        i_local = torch.minimum((local / self.ds).floor().long(), n - 2).clamp(min=0)
         # Rows sit every ds except the last of a lap (at s = length): interpolate over the
         # true width.
         s0 = i_local.to(s.dtype) * self.ds
         width = torch.minimum(s0 + self.ds, length) - s0
         frac = ((local - s0) / width.clamp(min=1e-9)).clamp(0.0, 1.0).unsqueeze(-1)
-        i0 = i_local + lap.long() * (n - 1)
+        i0 = i_local + second.long() * (n - 1)
         r0 = self.table[pattern, i0]
         r1 = self.table[pattern, i0 + 1]
         row = r0 + frac * (r1 - r0)
@@ -395,6 +392,12 @@ class PathBank:
             gamma=self.seg_kg[pattern, seg, 1],
         )
 
+    @staticmethod
+    def _split_laps(s: torch.Tensor, length: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(on the second lap (B,) bool, arc length within the lap (B,) in [0, length])."""
+        second = s > length
+        return second, torch.where(second, s - length, s)
+
     def project(self, pattern: torch.Tensor, s_prev: torch.Tensor, position: torch.Tensor
                 ) -> torch.Tensor:
         """Virtual vehicle: arc length (B,) of the closest path point near s_prev (SPEC 4).
@@ -408,11 +411,9 @@ class PathBank:
             s_prev: (B,) previous arc length [m].
             position: (B, 3) aircraft NED position [m].
         """
-        length = self.lengths[pattern]
-        n = self.n_samples[pattern]
-        lap = s_prev > length
-        local = torch.where(lap, s_prev - length, s_prev)
-        row = torch.minimum((local / self.ds).floor().long(), n - 1) + lap.long() * (n - 1)
+        length, n = self.lengths[pattern], self.n_samples[pattern]
+        second, local = self._split_laps(s_prev, length)
+        row = torch.minimum((local / self.ds).floor().long(), n - 1) + second.long() * (n - 1)
         base = row - self.n_back
         offs = torch.arange(self.window, device=position.device)
         idx = torch.minimum((base.unsqueeze(-1) + offs).clamp(min=0),
