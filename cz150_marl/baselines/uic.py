@@ -25,7 +25,9 @@ Policy: :class:`SwitchedUIC` drives the aircraft of the batched env as a fixed o
 - dy = y_meas - y_ref (from the env's tracking error, position in the path frame, height
   h = -down), u = CK_k xK + DK_k dy, xK <- AK_k xK + BK_k dy;
 - the env command is delta_cmd_ref + u, so the returned normalised action is
-  u / action_half_range (the env clips that to [-1, 1] and the command to the SPEC 1 limits).
+  u / action_half_range; the policy sets ``clip_action = False``, so the env does not clip it
+  to [-1, 1] as it does an RL policy's, and only the SPEC 1 command limits bound the command
+  (``clip_to_half_range=True`` restores the RL clip, for comparison).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import json
 import math
 import os
 import platform
+import re
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -107,6 +110,9 @@ class SwitchedUIC:
         action_half_range: (4,) the env's ``EnvConfig.action_half_range``.
         device: torch device.
         reset_on_switch: zero the controller state at each switch (default False: carried).
+        clip_to_half_range: also clip the action to [-1, 1] like an RL policy's (default False:
+            the command delta_cmd_ref + u is limited by the SPEC 1 command limits only, as the
+            authors' simulation does; the env reads this through ``clip_action``).
         dtype: dtype of the controller arithmetic (float64 default; the action is returned in
             float32).
     """
@@ -121,12 +127,15 @@ class SwitchedUIC:
         device: torch.device | str = "cpu",
         *,
         reset_on_switch: bool = False,
+        clip_to_half_range: bool = False,
         dtype: torch.dtype = torch.float64,
     ) -> None:
         self.device = torch.device(device)
         self.dtype = dtype
         self.num_envs = int(num_envs)
         self.reset_on_switch = bool(reset_on_switch)
+        #: read by the env (``GameCore.clips_action``): False = only the SPEC 1 limits apply
+        self.clip_action = bool(clip_to_half_range)
         kap = np.asarray(controllers["kappa"], dtype=np.float64)
         gam = np.asarray(controllers["gamma"], dtype=np.float64)
         self.kappa_grid = np.unique(kap)
@@ -228,6 +237,7 @@ def load_uic_policy(
     aircraft: Any = None,
     device: torch.device | str = "cpu",
     reset_on_switch: bool = False,
+    clip_to_half_range: bool = False,
 ) -> SwitchedUIC:
     """The switched UIC controller as a fixed aircraft policy for the batched env.
 
@@ -240,6 +250,8 @@ def load_uic_policy(
             accepted for the trainer's call signature).
         device: torch device.
         reset_on_switch: zero the controller state at each switch (default: carried over).
+        clip_to_half_range: clip the action to [-1, 1] as for an RL policy (default False:
+            limited by the SPEC 1 command limits only).
 
     Returns:
         A :class:`SwitchedUIC`.
@@ -254,7 +266,7 @@ def load_uic_policy(
     if dt is not None and not math.isclose(float(dt), float(config.dt), rel_tol=1e-9):
         raise ValueError(f"UIC set was designed for dt={dt}, env runs at dt={config.dt}")
     return SwitchedUIC(ctrl, num_envs, config.action_half_range, device,
-                       reset_on_switch=reset_on_switch)
+                       reset_on_switch=reset_on_switch, clip_to_half_range=clip_to_half_range)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -270,6 +282,35 @@ def _versions() -> dict[str, str]:
     return out
 
 
+def _plant_options(opts: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``build_plant`` keywords of a synthesis run (stored with the set, so that ``verify``
+    and the tests rebuild exactly the plants it was designed for).
+    """
+    out: dict[str, Any] = {"delta_c_weight": float(opts.get("delta_c_weight", 0.0))}
+    if opts.get("surface_units", "rad") != "rad":
+        out["surface_units"] = str(opts["surface_units"])
+    if opts.get("noise_factors"):
+        out["noise_factors"] = {str(k): float(v) for k, v in opts["noise_factors"].items()}
+    return out
+
+
+def _parse_noise_factors(specs: Sequence[str] | None) -> dict[str, float]:
+    from cz150_marl.baselines.uic_plants import MEAS_NAMES
+
+    out: dict[str, float] = {}
+    for spec in specs or ():
+        name, sep, val = spec.partition("=")
+        try:
+            f = float(val)
+        except ValueError:
+            f = float("nan")
+        if not sep or name not in MEAS_NAMES or not (math.isfinite(f) and f > 0):
+            raise SystemExit(f"--noise-factor {spec!r}: want NAME=FACTOR with NAME in "
+                             f"{', '.join(MEAS_NAMES)} and FACTOR > 0")
+        out[name] = f
+    return out
+
+
 def _synth_one(job: tuple[int, int, float, float, dict[str, Any], str]) -> dict[str, Any]:
     """Worker: synthesise, verify and save one model; returns a summary (never raises)."""
     i, j, kappa, gamma, opts, out_dir = job
@@ -279,8 +320,8 @@ def _synth_one(job: tuple[int, int, float, float, dict[str, Any], str]) -> dict[
     t0 = time.perf_counter()
     summary: dict[str, Any] = {"index": [i, j], "kappa": kappa, "gamma": gamma}
     try:
-        plant, info = build_plant(kappa, gamma, index=(i, j), dt=opts["dt"],
-                                  delta_c_weight=opts.get("delta_c_weight", 0.0))
+        plant_opts = _plant_options(opts)
+        plant, info = build_plant(kappa, gamma, index=(i, j), dt=opts["dt"], **plant_opts)
         ctrl = synthesize(plant, N=opts["N"], relax=opts["relax"], solver=opts["solver"],
                           check=True, analysis=opts["analysis"], horizon=opts["horizon"])
         ver = ctrl.info["verification"]
@@ -293,7 +334,7 @@ def _synth_one(job: tuple[int, int, float, float, dict[str, Any], str]) -> dict[
             "verification": ver,
             "synthesis": {k: v for k, v in ctrl.info.items() if k != "verification"},
             "wall_s": time.perf_counter() - t0,
-            "plant_options": {"delta_c_weight": opts.get("delta_c_weight", 0.0)},
+            "plant_options": plant_opts,
         }
         arrays = {
             "AK": ctrl.AK, "BK": ctrl.BK, "CK": ctrl.CK, "DK": ctrl.DK, "P": ctrl.P,
@@ -339,12 +380,17 @@ def assemble(out_dir: str | os.PathLike, opts: Mapping[str, Any] | None = None,
     grid = {(round(k, 9), round(g, 9)) for k in K_CON for g in GAMMA_CON}
     have = {(round(float(d["kappa"]), 9), round(float(d["gamma"]), 9)) for d in loaded}
     opts = dict(opts or {})
+    plant_opts = [m.get("plant_options", {"delta_c_weight": 0.0}) for m in metas]
+    if any(po != plant_opts[0] for po in plant_opts):
+        raise ValueError(f"{out_dir / 'parts'}: parts designed with different plant options "
+                         f"({sorted({json.dumps(po, sort_keys=True) for po in plant_opts})}); "
+                         "synthesise them again with one setting")
     meta = {
         "description": "switched UIC controller set (cz150_marl.baselines.uic)",
         "dt": metas[0].get("dt", opts.get("dt", 0.04)),
         "N": int(arrays["AK"].shape[1] - 1),
         "relax": metas[0]["synthesis"].get("relax"),
-        "plant_options": metas[0].get("plant_options", {"delta_c_weight": 0.0}),
+        "plant_options": plant_opts[0],
         "solver": metas[0]["synthesis"].get("solver"),
         "n_models": len(loaded),
         "complete": have >= grid,
@@ -377,6 +423,9 @@ def assemble(out_dir: str | os.PathLike, opts: Mapping[str, Any] | None = None,
     return out
 
 
+_NEG_MODEL = re.compile(r"^-\d*\.?\d+,\s*-?\d*\.?\d+$")
+
+
 def _parse_models(specs: Sequence[str] | None) -> list[tuple[int, int, float, float]]:
     from cz150_marl.baselines.uic_plants import model_grid
 
@@ -405,7 +454,9 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
     if args.skip_existing:
         models = [m for m in models if not (out_dir / "parts" / _part_name(m[0], m[1])).exists()]
     opts = {"N": args.N, "relax": args.relax, "solver": args.solver, "analysis": args.analysis,
-            "horizon": args.horizon, "dt": 0.04, "delta_c_weight": args.delta_c_weight}
+            "horizon": args.horizon, "dt": 0.04, "delta_c_weight": args.delta_c_weight,
+            "noise_factors": _parse_noise_factors(args.noise_factor),
+            "surface_units": args.surface_units}
     jobs = [(i, j, k, g, opts, str(out_dir)) for i, j, k, g in models]
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
@@ -494,6 +545,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     s.add_argument("--delta-c-weight", type=float, default=5.0,
                    help="weight (x the Delta_C bounds) of the aerodynamic uncertainty as a design "
                         "disturbance; 0 = the paper's disturbance model (wind + noise only)")
+    s.add_argument("--noise-factor", action="append", default=None, metavar="NAME=FACTOR",
+                   help="extra factor on one measurement's design noise weight (3 sigma), e.g. "
+                        "psi=3; repeatable")
+    s.add_argument("--surface-units", default="rad", choices=("rad", "pwm"),
+                   help="unit of the surface actuator states in the design (their weight 5 and "
+                        "Lambda's 0.2 apply per rad, or per ms of PWM as in the authors' design)")
     s.set_defaults(func=_cmd_synthesize)
     a = sub.add_parser("assemble", help="combine part files into the controller set")
     a.add_argument("--out", default=str(DATA_DIR))
@@ -503,6 +560,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     v.add_argument("--analysis", action="store_true", help="use the analysis SDP (slow)")
     v.add_argument("--horizon", type=int, default=300)
     v.set_defaults(func=_cmd_verify)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # argparse reads "-0.012,0" as an option flag; a leading space keeps it a value
+    argv = [" " + a if _NEG_MODEL.match(a) else a for a in argv]
     args = ap.parse_args(argv)
     return int(args.func(args))
 

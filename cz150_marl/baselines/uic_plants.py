@@ -39,7 +39,7 @@ Conventions (UIC.md, the authors' design script):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -154,7 +154,27 @@ def throttle_scale(params: AircraftParams | None = None) -> float:
     return float(hi[3] - lo[3])
 
 
-def _transform(course_offset: float, dt_scale: float = 1.0) -> np.ndarray:
+def surface_scales(delta_cmd_trim: Sequence[float], params: AircraftParams | None = None
+                   ) -> np.ndarray:
+    """Slopes |d delta / d PWM| [rad per ms of PWM] of the three surfaces' maps at a trim: the
+    unit of the plant's dE, dA, dR states when ``build_plant(surface_units="pwm")`` (the
+    authors' design works in PWM commands, so their weights 5 and Lambda's 0.2 are per ms).
+    """
+    import torch
+
+    from cz150_marl.physics.actuators import command_to_pwm, pwm_to_command
+
+    params = params or AircraftParams()
+    cmd = torch.tensor(np.asarray(delta_cmd_trim, dtype=np.float64))
+    pwm = command_to_pwm(cmd, params)
+    h = 1.0  # us
+    up = pwm_to_command(pwm + h, params)
+    dn = pwm_to_command(pwm - h, params)
+    return np.abs(((up - dn) / (2 * h) * 1000.0).numpy()[:3])
+
+
+def _transform(course_offset: float, dt_scale: float = 1.0,
+               surface_scale: Sequence[float] = (1.0, 1.0, 1.0)) -> np.ndarray:
     """T with x_uic = T dx_spec (rows in UIC order)."""
     T = np.zeros((16, 16))
     for row, name in enumerate(UIC_STATE_NAMES):
@@ -167,6 +187,8 @@ def _transform(course_offset: float, dt_scale: float = 1.0) -> np.ndarray:
     T[iy, _SPEC["x"]], T[iy, _SPEC["y"]] = -s, c
     T[ih, _SPEC["z"]] = -1.0
     T[UIC_STATE_NAMES.index("dT"), _SPEC["dT"]] = 1.0 / dt_scale
+    for name, sc in zip(("dE", "dA", "dR"), surface_scale, strict=True):
+        T[UIC_STATE_NAMES.index(name), _SPEC[name]] = 1.0 / abs(float(sc))
     return T
 
 
@@ -183,6 +205,8 @@ def build_plant(
     index: tuple[int, int] = (-1, -1),
     scale_throttle: bool = True,
     delta_c_weight: float = 0.0,
+    noise_factors: Mapping[str, float] | None = None,
+    surface_units: str = "rad",
 ) -> tuple[Plant, ModelInfo]:
     """Discrete UIC plant (see the module docstring) for one trim.
 
@@ -199,6 +223,12 @@ def build_plant(
         delta_c_weight: if > 0, append the 6 aerodynamic coefficient perturbations Delta_C
             (SPEC 6) to the disturbance d, weighted by ``delta_c_weight * delta_max`` (the
             uncertainty bounds of ``params``); 0 (the paper's design) leaves them out.
+        noise_factors: extra factors on the design noise weight of single measurements, by
+            ``MEAS_NAMES`` name (e.g. ``{"psi": 3.0}``: the heading noise enters the design at
+            3 x 3 sigma); default none (the paper's 3 sigma everywhere).
+        surface_units: unit of the dE, dA, dR states (and so of their weight 5 in z and of
+            Lambda's 0.2 on dE): "rad" (default) or "pwm" (ms of PWM, linearised at the trim,
+            :func:`surface_scales`: the authors' design, which works in PWM commands).
 
     Returns:
         (Plant, ModelInfo).
@@ -209,7 +239,10 @@ def build_plant(
     vn = np.asarray(tr.velocity_ned, dtype=np.float64)
     chi0 = float(math.atan2(vn[1], vn[0]))
     s_t = throttle_scale(params) if scale_throttle else 1.0
-    T = _transform(chi0, s_t)
+    if surface_units not in ("rad", "pwm"):
+        raise ValueError(f"surface_units must be 'rad' or 'pwm', got {surface_units!r}")
+    s_s = surface_scales(tr.delta_cmd, params) if surface_units == "pwm" else np.ones(3)
+    T = _transform(chi0, s_t, s_s)
     A = T @ lin.A @ np.linalg.inv(T)
     B2 = T @ lin.B
     Bw = T @ lin.B_wind  # (16, 3) NED wind
@@ -228,7 +261,14 @@ def build_plant(
     n_dc = 6 if delta_c_weight > 0 else 0
     nd = 3 + 10 + n_dc
     Wd_wind = wind_weight * np.eye(3)
-    Wd_noise = noise_scale * np.diag(sig)
+    factors = np.ones(len(MEAS_NAMES))
+    for name, f in (noise_factors or {}).items():
+        if name not in MEAS_NAMES:
+            raise ValueError(f"noise_factors: unknown measurement {name!r} (known: {MEAS_NAMES})")
+        if not (math.isfinite(float(f)) and float(f) > 0):
+            raise ValueError(f"noise_factors[{name!r}] must be a positive number, got {f!r}")
+        factors[MEAS_NAMES.index(name)] = float(f)
+    Wd_noise = noise_scale * np.diag(sig * factors)
 
     B1 = np.zeros((16, nd))
     B1[:, :3] = Bw @ Wd_wind

@@ -21,7 +21,8 @@ seed, episode   (B,)         env seed and episode counter (for the next reset)
 ==============  ===========  ===================================================================
 
 Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
-is queued, the delayed command is applied; Delta_C_k = clip(Delta_C_{k-1} + rate(b_k)); the state
+(a_k clipped to [-1, 1] first unless ``clip_action=False``, the UIC's SPEC-1-only limit) is
+queued, the delayed command is applied; Delta_C_k = clip(Delta_C_{k-1} + rate(b_k)); the state
 is integrated by RK4 with wind + gust_k + Delta_C_k held; the Dryden filter advances; the virtual
 vehicle moves to s_{k+1}; reward r_k uses the true errors at k+1 and delta_cmd_k.
 """
@@ -29,6 +30,7 @@ vehicle moves to s_{k+1}; reward r_k uses the true errors at k+1 and delta_cmd_k
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 
@@ -350,14 +352,35 @@ class GameCore:
         return info
 
     # ------------------------------------------------------------------- step
-    def command(self, state: dict[str, torch.Tensor], action: torch.Tensor) -> torch.Tensor:
-        """delta_cmd_k (B, 4) = clip(delta_cmd_ref(s_k) + clip(a, -1, 1) * half_range)."""
+    def command(self, state: dict[str, torch.Tensor], action: torch.Tensor,
+                clip_action: bool = True) -> torch.Tensor:
+        """delta_cmd_k (B, 4) = clip(delta_cmd_ref(s_k) + clip(a, -1, 1) * half_range).
+
+        With ``clip_action=False`` the action is not clipped to [-1, 1] first, so only the
+        SPEC 1 command limits bound the command (a fixed controller such as the UIC, whose
+        command is delta_cmd_ref + u "limited as SPEC 1").
+        """
         ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
-        cmd = ref_cmd + action.clamp(-1.0, 1.0) * self.action_half
+        a = action.clamp(-1.0, 1.0) if clip_action else action
+        cmd = ref_cmd + a * self.action_half
         return torch.minimum(torch.maximum(cmd, self.cmd_min), self.cmd_max)
 
+    def applied_action(self, state: dict[str, torch.Tensor], cmd: torch.Tensor) -> torch.Tensor:
+        """The command of a step in action units, (delta_cmd - delta_cmd_ref(s_k)) / half_range
+        (B, 4): for a controller not clipped to [-1, 1] this is its action as applied.
+        """
+        ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
+        return (cmd - ref_cmd) / self.action_half
+
+    @staticmethod
+    def clips_action(policy: Any) -> bool:
+        """Whether the env clips this aircraft policy's action to [-1, 1] (True unless the
+        policy sets ``clip_action = False``, as the UIC does: it is limited by SPEC 1 only).
+        """
+        return bool(getattr(policy, "clip_action", True))
+
     def _step(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
-              adversary_action: torch.Tensor | None = None
+              adversary_action: torch.Tensor | None = None, clip_action: bool = True
               ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
         """Advance every env one step.
 
@@ -365,6 +388,8 @@ class GameCore:
             state: the state dict at step k.
             aircraft_action: (B, 4) in [-1, 1] (clipped).
             adversary_action: (B, 6) in [-1, 1] (clipped); used in ``adversarial`` mode only.
+            clip_action: clip the aircraft action to [-1, 1] (default); False leaves only the
+                SPEC 1 command limits (see :meth:`command`). Compiled, each value is one graph.
 
         Returns:
             (state at k+1, out) with ``out``: ``aircraft`` / ``adversary`` observations,
@@ -375,7 +400,7 @@ class GameCore:
         dt = self.cfg.dt
         x = state["x"]
         ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
-        cmd = self.command(state, aircraft_action)
+        cmd = self.command(state, aircraft_action, clip_action)
         queue = torch.cat((cmd.unsqueeze(1), state["cmd_queue"][:, :-1]), dim=1)
         applied = queue.gather(1, state["delay"].view(-1, 1, 1).expand(-1, 1, 4)).squeeze(1)
         mode = self.cfg.uncertainty

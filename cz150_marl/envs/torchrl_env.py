@@ -67,7 +67,9 @@ class Cz150TorchRLEnv(EnvBase):
         opponents: fixed policies by group name, e.g. ``{"adversary": frozen_policy}``; each maps
             its (N, obs_dim) observation to an (N, act_dim) action (with ``uses_context = True``
             it also receives a dict with the raw ``tracking_error``, ``cmd_ref``, ``kappa``,
-            ``gamma`` and ``t``; an optional ``reset(mask)`` method is called at resets).
+            ``gamma`` and ``t``; an optional ``reset(mask)`` method is called at resets; a
+            fixed aircraft policy with ``clip_action = False``, such as the UIC, is limited by
+            the SPEC 1 command limits only, not clipped to [-1, 1]).
         info_keys: the ``INFO_KEYS`` to return under (group, "info") (default all); fewer
             keys make every TensorDict operation of a step cheaper (the trainer keeps only
             ``path_error``).
@@ -99,6 +101,8 @@ class Cz150TorchRLEnv(EnvBase):
         self.core = GameCore(config, aircraft, device=self.device, compile=compile_core)
         self.cfg = self.core.cfg
         self.opponents = dict(opponents or {})
+        # a fixed aircraft controller may be limited by SPEC 1 only (the UIC: clip_action=False)
+        self._clip_aircraft = GameCore.clips_action(self.opponents.get("aircraft"))
         for name in self.opponents:
             if name not in self.core.agents:
                 raise ValueError(f"opponent {name!r} is not an agent of this env "
@@ -300,7 +304,7 @@ class Cz150TorchRLEnv(EnvBase):
             raise RuntimeError("call reset() before step()")
         actions = self._actions(tensordict)
         self._state, out = self.core.step(self._state, actions["aircraft"],
-                                          actions.get("adversary"))
+                                          actions.get("adversary"), self._clip_aircraft)
         info = info_from_out(out, torch.float32, self.info_keys)
         self._remember(out, info, out["terminated"], out["truncated"])
         return self._pack(out, info, out["reward"], out["terminated"], out["truncated"])

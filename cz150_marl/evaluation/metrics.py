@@ -124,16 +124,19 @@ class TrialAccumulator:
         self.sat.masked_fill_(mask.unsqueeze(-1), 0.0)
 
     def update(self, active: torch.Tensor, path_error: torch.Tensor, finite: torch.Tensor,
-               action: torch.Tensor, saturated: torch.Tensor, reward: torch.Tensor) -> None:
+               action: torch.Tensor, saturated: torch.Tensor, reward: torch.Tensor,
+               clip: bool = True) -> None:
         """Add one step for the active slots.
 
         Args:
             active: (B,) bool slots that count.
             path_error: (B,) e_k [m].
             finite: (B,) bool, the state is finite.
-            action: (B, 4) aircraft action (clipped here).
+            action: (B, 4) aircraft action (clipped to [-1, 1] here).
             saturated: (B, 4) bool.
             reward: (B,) aircraft reward.
+            clip: False for a controller the env does not clip (the UIC): ``action`` is then
+                its applied command deviation in action units and is counted as it is.
 
         """
         a = active
@@ -143,7 +146,7 @@ class TrialAccumulator:
         self.n_err += ok.long()
         self.err_sum += e
         self.err_max = torch.where(ok, torch.maximum(self.err_max, e), self.err_max)
-        norm = action.clamp(-1.0, 1.0).to(torch.float64).norm(dim=-1)
+        norm = (action.clamp(-1.0, 1.0) if clip else action).to(torch.float64).norm(dim=-1)
         self.effort += torch.where(a, torch.nan_to_num(norm, 0.0), 0.0)
         s = saturated.to(torch.float64)
         self.sat += s * a.unsqueeze(-1)

@@ -155,7 +155,7 @@ def evaluate(cfg: EvalConfig, out_dir: str | Path) -> dict[str, Any]:
             core = make_core(cfg.env, cond, cfg.aircraft, device, cfg.compile)
             patterns = trial_patterns(core, n, cfg.patterns)
             b = min(cfg.batch_size, n)
-            _warm_up(core, b)
+            _warm_up(core, b, {c.kind != "uic" for c in controllers})
             build_s = time.perf_counter() - t0
             adv_policy = adversary.policy if (adversary and cond == "adversarial") else None
             for c in controllers:
@@ -230,14 +230,17 @@ def evaluate(cfg: EvalConfig, out_dir: str | Path) -> dict[str, Any]:
     return record
 
 
-def _warm_up(core: Any, b: int) -> None:
-    """One step on a throw-away batch so that compilation is not timed with the trials."""
+def _warm_up(core: Any, b: int, clip_flags: set[bool]) -> None:
+    """One step on a throw-away batch so that compilation is not timed with the trials (one
+    per ``clip_action`` value in use: the UIC's unclipped step is a graph of its own).
+    """
     seeds = torch.arange(b, device=core.device)
     st = core.initial_state(seeds, torch.zeros_like(seeds))
     act = torch.zeros(b, 4, dtype=core.dtype, device=core.device)
     adv = torch.zeros(b, 6, dtype=core.dtype, device=core.device)
     with torch.no_grad():
-        core.step(st, act, adv)
+        for clip in sorted(clip_flags):
+            core.step(st, act, adv, clip)
 
 
 def _example(cfg: EvalConfig, controllers: list[Controller], rows: list[dict[str, Any]],

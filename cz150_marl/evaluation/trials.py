@@ -127,6 +127,7 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
     state = {k: v[slot_trial] for k, v in init.items()}
     obs = {k: v[slot_trial] for k, v in init_obs.items()}
     acc = TrialAccumulator(b, dev)
+    clip = GameCore.clips_action(policy)
     _reset(policy, live)
     _reset(adversary, live)
     cols: dict[str, np.ndarray] = {}
@@ -140,9 +141,11 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
                 adv = GameCore.call_policy(adversary, obs["adversary"], ctx)
                 adv = torch.as_tensor(adv, device=dev)
                 adv = adv.reshape(b, 6).to(dtype)
-            new, out = core.step(state, a, adv)
+            new, out = core.step(state, a, adv, clip)
             finite = torch.isfinite(new["x"]).all(-1)
-            acc.update(live, out["path_error"], finite, a, out["saturated"], out["reward"])
+            applied = a if clip else core.applied_action(state, out["cmd"])
+            acc.update(live, out["path_error"], finite, applied, out["saturated"], out["reward"],
+                       clip)
             done = out["terminated"] | out["truncated"]
             if bool(done.any()):
                 fin = (done & live).nonzero().squeeze(-1)
@@ -181,7 +184,9 @@ class EpisodeRecord:
 
     Attributes:
         t: (T+1,) time [s]. x: (T+1, 16) true aircraft state. ref: (T+1, 3) reference point
-        p_ref(s_k). path_error: (T+1,) [m]. delta_c: (T+1, 6). action: (T, 4) aircraft action.
+        p_ref(s_k). path_error: (T+1,) [m]. delta_c: (T+1, 6).
+        action: (T, 4) aircraft action as applied (clipped to [-1, 1]; for a policy with
+        ``clip_action = False`` its command deviation in action units).
         cmd, cmd_ref: (T, 4) delta_cmd and its reference. saturated: (T, 4).
         path: (M, 3) the whole reference path of the pattern (dense). cmd_min, cmd_max: (4,).
         dc_min, dc_max: (6,) Delta_C bounds. pattern: (kappa, gamma). seed: env seed.
@@ -235,6 +240,7 @@ def record_episode(core: GameCore, policy: Callable[..., torch.Tensor], seed: in
     acts, cmds, crefs, sats = [], [], [], []
     terminated = False
     step = core._step  # eager: a batch of one is not worth compiling
+    clip = GameCore.clips_action(policy)
     with torch.no_grad():
         for _ in range(int(core.n_steps[p_idx])):
             ctx = GameCore.policy_context(obs, state)
@@ -246,8 +252,10 @@ def record_episode(core: GameCore, policy: Callable[..., torch.Tensor], seed: in
                 adv = torch.as_tensor(adv, device=dev)
                 adv = adv.reshape(1, 6).to(dtype)
             crefs.append(obs["cmd_ref"][0])
-            state, obs = step(state, a, adv)
-            acts.append(a[0].clamp(-1.0, 1.0))
+            prev = state
+            state, obs = step(state, a, adv, clip)
+            applied = a.clamp(-1.0, 1.0) if clip else core.applied_action(prev, obs["cmd"])
+            acts.append(applied[0])
             cmds.append(obs["cmd"][0])
             sats.append(obs["saturated"][0])
             xs.append(state["x"][0])

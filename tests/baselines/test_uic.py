@@ -95,6 +95,60 @@ def test_delta_c_disturbance_channels() -> None:
     assert abs(col[UIC_STATE_NAMES.index("p")]) == pytest.approx(np.abs(col[:3]).max())
 
 
+def test_design_options_noise_factor_and_pwm_surface_units() -> None:
+    """noise_factors scales one measurement's noise weight; surface_units="pwm" expresses the
+    surface states per ms of PWM (the authors' units), leaving the input-output map alone."""
+    from cz150_marl.baselines.uic_plants import surface_scales
+    from cz150_marl.trim import trim
+
+    p0, info0 = build_plant(0.02, 0.0)
+    p1, _ = build_plant(0.02, 0.0, noise_factors={"psi": 3.0})
+    row = MEAS_NAMES.index("psi")
+    i = 3 + row
+    assert p1.D21[row, i] == pytest.approx(3.0 * p0.D21[row, i])
+    mask = np.ones(p0.D21.shape, dtype=bool)
+    mask[:, i] = False
+    assert np.array_equal(p1.D21[mask], p0.D21[mask]) and np.array_equal(p1.B1, p0.B1)
+    with pytest.raises(ValueError, match="unknown measurement"):
+        build_plant(0.0, 0.0, noise_factors={"beta": 2.0})
+    with pytest.raises(ValueError, match="positive"):
+        build_plant(0.0, 0.0, noise_factors={"psi": 0.0})
+
+    p2, info2 = build_plant(0.02, 0.0, surface_units="pwm")
+    sc = surface_scales(trim(0.02, 0.0, 21.0).delta_cmd)
+    assert np.all((sc > 0.9) & (sc < 2.5))  # rad per ms of PWM near the trim
+    for k, name in enumerate(("dE", "dA", "dR")):
+        j = UIC_STATE_NAMES.index(name)
+        assert info2.transform[j, j] == pytest.approx(1.0 / sc[k])
+    # same physical system: equal transfer from u to y (Markov parameters)
+    for k in range(4):
+        m0 = p0.C2 @ np.linalg.matrix_power(p0.A, k) @ p0.B2
+        m2 = p2.C2 @ np.linalg.matrix_power(p2.A, k) @ p2.B2
+        np.testing.assert_allclose(m2, m0, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="surface_units"):
+        build_plant(0.0, 0.0, surface_units="deg")
+
+
+def test_cli_accepts_negative_grid_points(tmp_path, monkeypatch) -> None:
+    """``--models -0.012,0`` is a value, not an option flag (argparse alone would reject it)."""
+    from cz150_marl.baselines import uic
+
+    seen = {}
+
+    def fake(args):
+        seen.update(models=uic._parse_models(args.models),
+                    noise=uic._parse_noise_factors(args.noise_factor))
+        return 0
+
+    monkeypatch.setattr(uic, "_cmd_synthesize", fake)
+    assert uic.main(["synthesize", "--out", str(tmp_path), "--models", "-0.012,0",
+                     "0.02,-0.21", "--noise-factor", "psi=3"]) == 0
+    assert [(m[2], m[3]) for m in seen["models"]] == [(-0.012, 0.0), (0.02, -0.21)]
+    assert seen["noise"] == {"psi": 3.0}
+    with pytest.raises(SystemExit):
+        uic._parse_noise_factors(["psi"])
+
+
 def test_plant_matches_nonlinear_step() -> None:
     """One ZOH step of the plant reproduces a small nonlinear RK4 step about the trim."""
     from cz150_marl.aircraft import AircraftParams
@@ -260,7 +314,8 @@ def test_policy_measurement_sign_of_height() -> None:
 def _fly(config, condition: str, seeds: torch.Tensor, patterns: torch.Tensor | None = None
          ) -> tuple[dict[str, np.ndarray], float]:
     """Fly the shipped switched UIC through the evaluation trial runner; returns the per-trial
-    metrics and the share of steps whose normalised action the env clips (|a| > 1)."""
+    metrics and the share of steps whose normalised action is beyond the half range (|a| > 1,
+    where an RL policy's would be clipped)."""
     from cz150_marl.evaluation.trials import make_core, run_trials
 
     torch.set_num_threads(1)
@@ -270,6 +325,7 @@ def _fly(config, condition: str, seeds: torch.Tensor, patterns: torch.Tensor | N
 
     class Counting:
         uses_context = True
+        clip_action = pol.clip_action  # the UIC is limited by SPEC 1 only
 
         def reset(self, mask: torch.Tensor) -> None:
             pol.reset(mask)

@@ -16,12 +16,13 @@ def test_compiled_step_matches_eager() -> None:
     s_e = eager.initial_state(seeds, episodes)
     s_c = compiled.initial_state(seeds, episodes)
     g = torch.Generator().manual_seed(0)
-    for _ in range(4):
-        a = torch.rand(n, 4, generator=g) * 2 - 1
+    for k in range(4):
+        clip = k % 2 == 0  # the UIC's unclipped step (clip_action=False) is a second graph
+        a = (torch.rand(n, 4, generator=g) * 2 - 1) * (1.0 if clip else 2.0)
         b = torch.rand(n, 6, generator=g) * 2 - 1
-        s_e, out_e = eager.step(s_e, a, b)
-        s_c, out_c = compiled.step(s_c, a, b)
-        for key in ("aircraft", "adversary", "reward", "path_error", "delta_c"):
+        s_e, out_e = eager.step(s_e, a, b, clip)
+        s_c, out_c = compiled.step(s_c, a, b, clip)
+        for key in ("aircraft", "adversary", "reward", "path_error", "delta_c", "cmd"):
             torch.testing.assert_close(out_c[key], out_e[key], rtol=1e-4, atol=1e-5)
         torch.testing.assert_close(s_c["x"], s_e["x"], rtol=1e-4, atol=1e-4)
         assert torch.equal(out_c["terminated"], out_e["terminated"])

@@ -8,6 +8,7 @@ from torchrl.envs import PettingZooWrapper
 from torchrl.envs.utils import check_env_specs
 
 from cz150_marl.envs.config import EnvConfig
+from cz150_marl.envs.core import GameCore
 from cz150_marl.envs.pettingzoo_env import parallel_env
 from cz150_marl.envs.torchrl_env import INFO_KEYS, make_torchrl_env
 from cz150_marl.uncertainty import UncertaintyProcess
@@ -91,6 +92,34 @@ def test_out_of_range_actions_are_clipped():
         out_big, td_big = big.step_and_maybe_reset(td_big)
         out_clip, td_clip = clipped.step_and_maybe_reset(td_clip)
         assert (out_big["next"] == out_clip["next"]).all()
+
+
+def test_fixed_aircraft_without_clip_is_limited_by_spec1_only():
+    """A fixed aircraft policy with ``clip_action = False`` (the UIC) reaches the SPEC 1 command
+    limits beyond the half range; with the default it is clipped to [-1, 1] like any agent."""
+    class Big:
+        def __init__(self, clip):
+            self.clip_action = clip
+
+        def __call__(self, obs):
+            return torch.tensor([[0.0, 3.0, -3.0, 0.0]]).expand(obs.shape[0], 4)
+
+    cmds = {}
+    for clip in (True, False):
+        env = make_torchrl_env(2, seed=4, opponents={"aircraft": Big(clip)}, **SHORT)
+        td = env.reset()
+        td["adversary", "action"] = torch.zeros(2, 1, 6)
+        pattern, s0 = env.state["pattern"].clone(), env.state["s"].clone()
+        cmds[clip] = env.step(td)["next", "adversary", "info", "cmd"][:, 0]
+        ref = env.core.bank.lookup(pattern, s0)
+    half = env.core.action_half
+    lo, hi = env.core.cmd_min, env.core.cmd_max
+    torch.testing.assert_close(cmds[True][:, 1:3] - ref.delta_cmd[:, 1:3],
+                               torch.stack([half[1], -half[2]]).expand(2, 2).float())
+    torch.testing.assert_close(cmds[False][:, 1], hi[1].expand(2).float())  # at the limit
+    torch.testing.assert_close(cmds[False][:, 2], lo[2].expand(2).float())
+    assert (cmds[False][:, 1] > cmds[True][:, 1]).all()
+    assert GameCore.clips_action(object()) and not GameCore.clips_action(Big(False))
 
 
 def test_invalid_actions_raise_naming_the_agent():

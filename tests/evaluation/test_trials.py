@@ -197,3 +197,22 @@ def test_example_falls_back_without_adversary(tmp_path):
     assert rec["adversary"] is None and rec["example"]["condition"] == "stochastic"
     assert any("example episode flown under stochastic" in w for w in rec["warnings"])
     assert (tmp_path / "out" / "tables" / "per_policy.csv").is_file()
+
+
+def test_unclipped_policy_reaches_limits_and_effort_counts_applied_command():
+    """A policy with ``clip_action = False`` (the UIC) is limited by SPEC 1 only: its aileron
+    command goes past the half range to the limit, and the effort counts what was applied."""
+    core = make_core(EnvConfig(), "none")
+    seeds = trial_seeds(3, 40)
+    clipped = run_trials(core, ConstantPolicy([0.0, 3.0, 0.0, 0.0]), seeds, batch_size=3)
+    free = ConstantPolicy([0.0, 3.0, 0.0, 0.0])
+    free.clip_action = False
+    res = run_trials(core, free, seeds, batch_size=3)
+    np.testing.assert_allclose(clipped["effort_per_step"], 1.0)  # ||clip(a)|| = 1 each step
+    half, hi = float(core.action_half[1]), float(core.cmd_max[1])
+    assert (res["effort_per_step"] > 1.0).all()
+    assert (res["effort_per_step"] < (hi + 0.1) / half).all()  # bounded by the limit
+    assert (res["sat_dA"] == 1.0).all() and (clipped["sat_dA"] == 0.0).all()
+    rec = record_episode(core, free, int(seeds[0]), int(res["pattern"][0]))
+    np.testing.assert_allclose(rec.cmd[:, 1], hi)
+    np.testing.assert_allclose(rec.action[:, 1], (hi - rec.cmd_ref[:, 1]) / half, atol=1e-6)
