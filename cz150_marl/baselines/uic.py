@@ -295,20 +295,20 @@ def _plant_options(opts: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _parse_noise_factors(specs: Sequence[str] | None) -> dict[str, float]:
-    from cz150_marl.baselines.uic_plants import MEAS_NAMES
+    """``--noise-factor NAME=FACTOR`` items -> dict, checked as ``build_plant`` will."""
+    from cz150_marl.baselines.uic_plants import noise_factor_vector
 
-    out: dict[str, float] = {}
+    out: dict[str, str] = {}
     for spec in specs or ():
         name, sep, val = spec.partition("=")
-        try:
-            f = float(val)
-        except ValueError:
-            f = float("nan")
-        if not sep or name not in MEAS_NAMES or not (math.isfinite(f) and f > 0):
-            raise SystemExit(f"--noise-factor {spec!r}: want NAME=FACTOR with NAME in "
-                             f"{', '.join(MEAS_NAMES)} and FACTOR > 0")
-        out[name] = f
-    return out
+        if not sep:
+            raise SystemExit(f"--noise-factor {spec!r}: want NAME=FACTOR")
+        out[name] = val
+    try:
+        noise_factor_vector(out)
+    except ValueError as exc:
+        raise SystemExit(f"--noise-factor: {exc}") from exc
+    return {k: float(v) for k, v in out.items()}
 
 
 def _synth_one(job: tuple[int, int, float, float, dict[str, Any], str]) -> dict[str, Any]:

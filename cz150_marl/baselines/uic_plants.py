@@ -60,6 +60,7 @@ __all__ = [
     "WIND_WEIGHT",
     "NOISE_SCALE",
     "lambda_matrix",
+    "noise_factor_vector",
     "ModelInfo",
     "build_plant",
     "throttle_scale",
@@ -192,6 +193,24 @@ def _transform(course_offset: float, dt_scale: float = 1.0,
     return T
 
 
+def noise_factor_vector(noise_factors: Mapping[str, float] | None) -> np.ndarray:
+    """(10,) factors on the design noise weights in ``MEAS_NAMES`` order from a name -> factor
+    map (default 1); raises ValueError for an unknown name or a factor that is not > 0.
+    """
+    factors = np.ones(len(MEAS_NAMES))
+    for name, f in (noise_factors or {}).items():
+        if name not in MEAS_NAMES:
+            raise ValueError(f"noise_factors: unknown measurement {name!r} (known: {MEAS_NAMES})")
+        try:
+            val = float(f)
+        except (TypeError, ValueError):
+            val = float("nan")
+        if not (math.isfinite(val) and val > 0):
+            raise ValueError(f"noise_factors[{name!r}] must be a positive number, got {f!r}")
+        factors[MEAS_NAMES.index(name)] = val
+    return factors
+
+
 def build_plant(
     kappa: float,
     gamma: float,
@@ -261,14 +280,7 @@ def build_plant(
     n_dc = 6 if delta_c_weight > 0 else 0
     nd = 3 + 10 + n_dc
     Wd_wind = wind_weight * np.eye(3)
-    factors = np.ones(len(MEAS_NAMES))
-    for name, f in (noise_factors or {}).items():
-        if name not in MEAS_NAMES:
-            raise ValueError(f"noise_factors: unknown measurement {name!r} (known: {MEAS_NAMES})")
-        if not (math.isfinite(float(f)) and float(f) > 0):
-            raise ValueError(f"noise_factors[{name!r}] must be a positive number, got {f!r}")
-        factors[MEAS_NAMES.index(name)] = float(f)
-    Wd_noise = noise_scale * np.diag(sig * factors)
+    Wd_noise = noise_scale * np.diag(sig * noise_factor_vector(noise_factors))
 
     B1 = np.zeros((16, nd))
     B1[:, :3] = Bw @ Wd_wind

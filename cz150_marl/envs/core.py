@@ -365,12 +365,16 @@ class GameCore:
         cmd = ref_cmd + a * self.action_half
         return torch.minimum(torch.maximum(cmd, self.cmd_min), self.cmd_max)
 
-    def applied_action(self, state: dict[str, torch.Tensor], cmd: torch.Tensor) -> torch.Tensor:
-        """The command of a step in action units, (delta_cmd - delta_cmd_ref(s_k)) / half_range
-        (B, 4): for a controller not clipped to [-1, 1] this is its action as applied.
+    def applied_action(self, action: torch.Tensor, cmd: torch.Tensor, cmd_ref: torch.Tensor,
+                       clip_action: bool = True) -> torch.Tensor:
+        """The aircraft action of a step as the env applied it (B, 4): clip(a, -1, 1), or for a
+        controller with ``clip_action=False`` its command in action units,
+        (delta_cmd - delta_cmd_ref(s_k)) / half_range (``cmd`` = the step's ``out["cmd"]``,
+        ``cmd_ref`` = the observation's ``cmd_ref`` at step k).
         """
-        ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
-        return (cmd - ref_cmd) / self.action_half
+        if clip_action:
+            return action.clamp(-1.0, 1.0)
+        return (cmd - cmd_ref) / self.action_half
 
     @staticmethod
     def clips_action(policy: Any) -> bool:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from cz150_marl.envs.core import GameCore
 from cz150_marl.evaluation.adversary import AdversaryInfo, resolve_adversary
 from cz150_marl.evaluation.config import EvalConfig
 from cz150_marl.evaluation.metrics import METRIC_COLUMNS
@@ -155,13 +156,13 @@ def evaluate(cfg: EvalConfig, out_dir: str | Path) -> dict[str, Any]:
             core = make_core(cfg.env, cond, cfg.aircraft, device, cfg.compile)
             patterns = trial_patterns(core, n, cfg.patterns)
             b = min(cfg.batch_size, n)
-            _warm_up(core, b, {c.kind != "uic" for c in controllers})
+            policies = [c.factory(b, core.cfg, cfg.aircraft, device) for c in controllers]
+            _warm_up(core, b, {GameCore.clips_action(p) for p in policies})
             build_s = time.perf_counter() - t0
             adv_policy = adversary.policy if (adversary and cond == "adversarial") else None
-            for c in controllers:
+            for c, policy in zip(controllers, policies, strict=True):
                 if bar is not None:
                     bar.set_postfix_str(f"{c.name} | {cond}")
-                policy = c.factory(b, core.cfg, cfg.aircraft, device)
                 t1 = time.perf_counter()
                 res = run_trials(core, policy, seeds, adversary=adv_policy, patterns=patterns,
                                  batch_size=b, on_done=bar.update if bar is not None else None)
@@ -232,7 +233,7 @@ def evaluate(cfg: EvalConfig, out_dir: str | Path) -> dict[str, Any]:
 
 def _warm_up(core: Any, b: int, clip_flags: set[bool]) -> None:
     """One step on a throw-away batch so that compilation is not timed with the trials (one
-    per ``clip_action`` value in use: the UIC's unclipped step is a graph of its own).
+    per ``clip_action`` value of the policies: the UIC's unclipped step is a graph of its own).
     """
     seeds = torch.arange(b, device=core.device)
     st = core.initial_state(seeds, torch.zeros_like(seeds))

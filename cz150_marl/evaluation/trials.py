@@ -143,7 +143,7 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
                 adv = adv.reshape(b, 6).to(dtype)
             new, out = core.step(state, a, adv, clip)
             finite = torch.isfinite(new["x"]).all(-1)
-            applied = a if clip else core.applied_action(state, out["cmd"])
+            applied = core.applied_action(a, out["cmd"], obs["cmd_ref"], clip)
             acc.update(live, out["path_error"], finite, applied, out["saturated"], out["reward"],
                        clip)
             done = out["terminated"] | out["truncated"]
@@ -251,11 +251,10 @@ def record_episode(core: GameCore, policy: Callable[..., torch.Tensor], seed: in
                 adv = GameCore.call_policy(adversary, obs["adversary"], ctx)
                 adv = torch.as_tensor(adv, device=dev)
                 adv = adv.reshape(1, 6).to(dtype)
-            crefs.append(obs["cmd_ref"][0])
-            prev = state
+            cmd_ref = obs["cmd_ref"]
+            crefs.append(cmd_ref[0])
             state, obs = step(state, a, adv, clip)
-            applied = a.clamp(-1.0, 1.0) if clip else core.applied_action(prev, obs["cmd"])
-            acts.append(applied[0])
+            acts.append(core.applied_action(a, obs["cmd"], cmd_ref, clip)[0])
             cmds.append(obs["cmd"][0])
             sats.append(obs["saturated"][0])
             xs.append(state["x"][0])
