@@ -12,7 +12,9 @@ SDP 2 at 1.3 xi_min, controller reconstruction) in a process pool, runs the thre
 of UIC.md on each design and writes one part file per model to ``DIR/parts/`` as soon as it is
 done, then assembles every part found into ``DIR/uic_controllers.npz`` + ``.json`` (the set
 shipped with the package, default ``DIR`` = ``cz150_marl/baselines/data``). Evaluation only
-loads that file; no solver is needed.
+loads that file; no solver is needed. Without design flags it rebuilds the shipped set's design
+(``DESIGN_*`` below); ``--paper-design`` gives the paper's appendix design, and
+``--delta-c-weight``, ``--z-weight NAME=W`` and ``--noise-factor NAME=F`` change single items.
 
 Policy: :class:`SwitchedUIC` drives the aircraft of the batched env as a fixed opponent
 (``uses_context = True``, see :mod:`cz150_marl.envs.torchrl_env`). Per step and per env:
@@ -49,6 +51,9 @@ import torch
 
 __all__ = [
     "DATA_DIR",
+    "DESIGN_DELTA_C_WEIGHT",
+    "DESIGN_NOISE_FACTORS",
+    "DESIGN_Z_WEIGHTS",
     "DEFAULT_SET",
     "SwitchedUIC",
     "load_controller_set",
@@ -57,6 +62,14 @@ __all__ = [
 ]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
+#: The shipped design's departures from the paper's appendix design (README, "Departures"),
+#: the defaults of ``synthesize`` (``--paper-design`` drops them): the aerodynamic uncertainty
+#: Delta_C as a design disturbance (weight x its bounds); angular-rate weights raised to 1
+#: (printed 1/(2 pi)), aileron / rudder state weights lowered to 1 / 2 (printed 5); heading
+#: noise weight x 3.
+DESIGN_DELTA_C_WEIGHT = 5.0
+DESIGN_Z_WEIGHTS: dict[str, float] = {"p": 1.0, "q": 1.0, "r": 1.0, "dA": 1.0, "dR": 2.0}
+DESIGN_NOISE_FACTORS: dict[str, float] = {"psi": 3.0}
 DEFAULT_SET = DATA_DIR / "uic_controllers.npz"
 #: tracking_error columns (core.TRACKING_NAMES) making up y = [p q r V phi theta psi x y h]
 _Y_COLS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9)
@@ -289,26 +302,57 @@ def _plant_options(opts: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {"delta_c_weight": float(opts.get("delta_c_weight", 0.0))}
     if opts.get("surface_units", "rad") != "rad":
         out["surface_units"] = str(opts["surface_units"])
-    if opts.get("noise_factors"):
-        out["noise_factors"] = {str(k): float(v) for k, v in opts["noise_factors"].items()}
+    for key in ("noise_factors", "z_weights"):
+        if opts.get(key):
+            out[key] = {str(k): float(v) for k, v in opts[key].items()}
     return out
 
 
-def _parse_noise_factors(specs: Sequence[str] | None) -> dict[str, float]:
-    """``--noise-factor NAME=FACTOR`` items -> dict, checked as ``build_plant`` will."""
-    from cz150_marl.baselines.uic_plants import noise_factor_vector
-
+def _parse_named(specs: Sequence[str] | None, flag: str, check) -> dict[str, float]:
+    """``--flag NAME=VALUE`` items -> dict, checked by ``check`` (as ``build_plant`` will)."""
     out: dict[str, str] = {}
     for spec in specs or ():
         name, sep, val = spec.partition("=")
         if not sep:
-            raise SystemExit(f"--noise-factor {spec!r}: want NAME=FACTOR")
+            raise SystemExit(f"{flag} {spec!r}: want NAME=VALUE")
         out[name] = val
     try:
-        noise_factor_vector(out)
+        check(out)
     except ValueError as exc:
-        raise SystemExit(f"--noise-factor: {exc}") from exc
+        raise SystemExit(f"{flag}: {exc}") from exc
     return {k: float(v) for k, v in out.items()}
+
+
+def _design_options(args: argparse.Namespace) -> dict[str, Any]:
+    """Plant design options of ``synthesize``: the shipped design (``DESIGN_*``) or, with
+    ``--paper-design``, the paper's; then the explicit ``--delta-c-weight``, ``--z-weight`` and
+    ``--noise-factor`` items on top.
+    """
+    paper = bool(getattr(args, "paper_design", False))
+    dcw = args.delta_c_weight
+    if dcw is None:
+        dcw = 0.0 if paper else DESIGN_DELTA_C_WEIGHT
+    if not (math.isfinite(dcw) and dcw >= 0):
+        raise SystemExit(f"--delta-c-weight must be >= 0, got {dcw}")
+    noise = {} if paper else dict(DESIGN_NOISE_FACTORS)
+    noise.update(_parse_noise_factors(args.noise_factor))
+    zw = {} if paper else dict(DESIGN_Z_WEIGHTS)
+    zw.update(_parse_z_weights(args.z_weight))
+    return {"delta_c_weight": float(dcw), "noise_factors": noise, "z_weights": zw}
+
+
+def _parse_noise_factors(specs: Sequence[str] | None) -> dict[str, float]:
+    """``--noise-factor NAME=FACTOR`` items -> dict."""
+    from cz150_marl.baselines.uic_plants import noise_factor_vector
+
+    return _parse_named(specs, "--noise-factor", noise_factor_vector)
+
+
+def _parse_z_weights(specs: Sequence[str] | None) -> dict[str, float]:
+    """``--z-weight NAME=WEIGHT`` items -> dict."""
+    from cz150_marl.baselines.uic_plants import z_weight_vector
+
+    return _parse_named(specs, "--z-weight", z_weight_vector)
 
 
 def _synth_one(job: tuple[int, int, float, float, dict[str, Any], str]) -> dict[str, Any]:
@@ -454,14 +498,14 @@ def _cmd_synthesize(args: argparse.Namespace) -> int:
     if args.skip_existing:
         models = [m for m in models if not (out_dir / "parts" / _part_name(m[0], m[1])).exists()]
     opts = {"N": args.N, "relax": args.relax, "solver": args.solver, "analysis": args.analysis,
-            "horizon": args.horizon, "dt": 0.04, "delta_c_weight": args.delta_c_weight,
-            "noise_factors": _parse_noise_factors(args.noise_factor),
+            "horizon": args.horizon, "dt": 0.04, **_design_options(args),
             "surface_units": args.surface_units}
     jobs = [(i, j, k, g, opts, str(out_dir)) for i, j, k, g in models]
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     print(f"synthesising {len(jobs)} UIC controllers (N={args.N}, relax={args.relax}, "
           f"{args.solver}, {args.jobs} jobs) -> {out_dir}", flush=True)
+    print(f"  design: {json.dumps(_plant_options(opts), sort_keys=True)}", flush=True)
     t0 = time.perf_counter()
     results = []
     if args.jobs <= 1:
@@ -525,6 +569,10 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def _fmt_named(d: Mapping[str, float]) -> str:
+    return " ".join(f"{k}={v:g}" for k, v in d.items())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m cz150_marl.baselines.uic",
                                  description=__doc__.split("\n\n")[0])
@@ -542,12 +590,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "floating-point re-check of the synthesis certificate")
     s.add_argument("--horizon", type=int, default=300, help="lower-bound horizon (steps)")
     s.add_argument("--skip-existing", action="store_true", help="skip models with a part file")
-    s.add_argument("--delta-c-weight", type=float, default=5.0,
+    s.add_argument("--paper-design", action="store_true",
+                   help="the paper's appendix design (wind + noise disturbances only, printed z "
+                        "weights, 3 sigma noise weights) instead of the shipped set's design")
+    s.add_argument("--delta-c-weight", type=float, default=None,
                    help="weight (x the Delta_C bounds) of the aerodynamic uncertainty as a design "
-                        "disturbance; 0 = the paper's disturbance model (wind + noise only)")
+                        f"disturbance (default {DESIGN_DELTA_C_WEIGHT:g}, 0 with --paper-design)")
     s.add_argument("--noise-factor", action="append", default=None, metavar="NAME=FACTOR",
-                   help="extra factor on one measurement's design noise weight (3 sigma), e.g. "
-                        "psi=3; repeatable")
+                   help="factor on one measurement's design noise weight (3 sigma), e.g. psi=3; "
+                        f"repeatable (default {_fmt_named(DESIGN_NOISE_FACTORS)})")
+    s.add_argument("--z-weight", action="append", default=None, metavar="NAME=WEIGHT",
+                   help="replace one performance weight of z (names: uic_plants.Z_NAMES), e.g. "
+                        f"p=1; repeatable (default {_fmt_named(DESIGN_Z_WEIGHTS)})")
     s.add_argument("--surface-units", default="rad", choices=("rad", "pwm"),
                    help="unit of the surface actuator states in the design (their weight 5 and "
                         "Lambda's 0.2 apply per rad, or per ms of PWM as in the authors' design)")

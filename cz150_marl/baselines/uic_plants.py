@@ -24,7 +24,9 @@ Conventions (UIC.md, the authors' design script):
   coefficient perturbations Delta_C (SPEC 6) weighted by ``delta_c_weight`` x their bounds: a
   departure from the paper, without which stochastic Delta_C destabilises most trials.
 - **Performance** z = diag(w) [p q r, V_r, phi theta psi, h x y, dE dA dR dT] with
-  w = [1/(2 pi) x3, 0.1, 4/pi, 4/pi, 1/pi, 0.2 x3, 5 x4] (paper appendix); D12 = 0.
+  w = [1/(2 pi) x3, 0.1, 4/pi, 4/pi, 1/pi, 0.2 x3, 5 x4] (paper appendix; ``build_plant(
+  z_weights={...})`` replaces single entries, the shipped set's design raises p q r to 1 and
+  lowers dA / dR to 1 / 2, see ``baselines.uic.DESIGN_Z_WEIGHTS``); D12 = 0.
 - **Lambda** (16 x 5): (3,1) = 0.1 (r), (7,2) = 0.5 (phi), (8,3) = 0.5 (theta),
   (13,4) = 0.2 (dE), (16,5) = 0.2 (dT), 1-based, in the state order above.
 
@@ -61,6 +63,7 @@ __all__ = [
     "NOISE_SCALE",
     "lambda_matrix",
     "noise_factor_vector",
+    "z_weight_vector",
     "ModelInfo",
     "build_plant",
     "throttle_scale",
@@ -193,22 +196,39 @@ def _transform(course_offset: float, dt_scale: float = 1.0,
     return T
 
 
-def noise_factor_vector(noise_factors: Mapping[str, float] | None) -> np.ndarray:
-    """(10,) factors on the design noise weights in ``MEAS_NAMES`` order from a name -> factor
-    map (default 1); raises ValueError for an unknown name or a factor that is not > 0.
+def _named_positive(values: Mapping[str, float] | None, names: Sequence[str],
+                    default: Sequence[float], what: str, noun: str) -> np.ndarray:
+    """``default`` (len(names),) with the entries of a name -> value map replaced; raises
+    ValueError for an unknown name or a value that is not a finite number > 0.
     """
-    factors = np.ones(len(MEAS_NAMES))
-    for name, f in (noise_factors or {}).items():
-        if name not in MEAS_NAMES:
-            raise ValueError(f"noise_factors: unknown measurement {name!r} (known: {MEAS_NAMES})")
+    out = np.array(default, dtype=np.float64)
+    for name, f in (values or {}).items():
+        if name not in names:
+            raise ValueError(f"{what}: unknown {noun} {name!r} (known: {tuple(names)})")
         try:
             val = float(f)
         except (TypeError, ValueError):
             val = float("nan")
         if not (math.isfinite(val) and val > 0):
-            raise ValueError(f"noise_factors[{name!r}] must be a positive number, got {f!r}")
-        factors[MEAS_NAMES.index(name)] = val
-    return factors
+            raise ValueError(f"{what}[{name!r}] must be a positive number, got {f!r}")
+        out[list(names).index(name)] = val
+    return out
+
+
+def noise_factor_vector(noise_factors: Mapping[str, float] | None) -> np.ndarray:
+    """(10,) factors on the design noise weights in ``MEAS_NAMES`` order from a name -> factor
+    map (default 1); raises ValueError for an unknown name or a factor that is not > 0.
+    """
+    return _named_positive(noise_factors, MEAS_NAMES, np.ones(len(MEAS_NAMES)), "noise_factors",
+                           "measurement")
+
+
+def z_weight_vector(z_weights: Mapping[str, float] | None) -> np.ndarray:
+    """(14,) performance weights in ``Z_NAMES`` order: :data:`Z_WEIGHTS` (the paper's) with the
+    entries of a name -> weight map replaced; raises ValueError for an unknown name or a weight
+    that is not > 0.
+    """
+    return _named_positive(z_weights, Z_NAMES, Z_WEIGHTS, "z_weights", "output")
 
 
 def build_plant(
@@ -226,6 +246,7 @@ def build_plant(
     delta_c_weight: float = 0.0,
     noise_factors: Mapping[str, float] | None = None,
     surface_units: str = "rad",
+    z_weights: Mapping[str, float] | None = None,
 ) -> tuple[Plant, ModelInfo]:
     """Discrete UIC plant (see the module docstring) for one trim.
 
@@ -248,6 +269,8 @@ def build_plant(
         surface_units: unit of the dE, dA, dR states (and so of their weight 5 in z and of
             Lambda's 0.2 on dE): "rad" (default) or "pwm" (ms of PWM, linearised at the trim,
             :func:`surface_scales`: the authors' design, which works in PWM commands).
+        z_weights: performance weights to replace, by ``Z_NAMES`` name (e.g. ``{"p": 1.0}``);
+            default none (the paper's :data:`Z_WEIGHTS`).
 
     Returns:
         (Plant, ModelInfo).
@@ -303,7 +326,7 @@ def build_plant(
     C2, D2w = rows(MEAS_NAMES)
     D21 = np.hstack([D2w @ Wd_wind, Wd_noise, np.zeros((len(MEAS_NAMES), n_dc))])
     C1, D1w = rows(Z_NAMES)
-    wz = np.asarray(Z_WEIGHTS)
+    wz = z_weight_vector(z_weights)
     C1 = wz[:, None] * C1
     D11 = np.hstack([wz[:, None] * D1w @ Wd_wind, np.zeros((len(Z_NAMES), 10 + n_dc))])
     D12 = np.zeros((len(Z_NAMES), 4))

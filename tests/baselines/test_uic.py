@@ -128,6 +128,21 @@ def test_design_options_noise_factor_and_pwm_surface_units() -> None:
     with pytest.raises(ValueError, match="surface_units"):
         build_plant(0.0, 0.0, surface_units="deg")
 
+    # z_weights replaces single performance weights: only that row of C1 (and D11) changes
+    from cz150_marl.baselines.uic_plants import Z_NAMES, Z_WEIGHTS
+
+    p3, _ = build_plant(0.02, 0.0, z_weights={"p": 1.0, "dA": 2.0})
+    for name, w in (("p", 1.0), ("dA", 2.0)):
+        r = Z_NAMES.index(name)
+        np.testing.assert_allclose(p3.C1[r], p0.C1[r] * (w / Z_WEIGHTS[r]), rtol=1e-12)
+    keep = [r for r, n in enumerate(Z_NAMES) if n not in ("p", "dA")]
+    assert np.array_equal(p3.C1[keep], p0.C1[keep]) and np.array_equal(p3.D11, p0.D11)
+    assert np.array_equal(p3.A, p0.A) and np.array_equal(p3.D21, p0.D21)
+    with pytest.raises(ValueError, match="unknown output"):
+        build_plant(0.0, 0.0, z_weights={"beta": 1.0})
+    with pytest.raises(ValueError, match="positive"):
+        build_plant(0.0, 0.0, z_weights={"p": -1.0})
+
 
 def test_cli_accepts_negative_grid_points(tmp_path, monkeypatch) -> None:
     """``--models -0.012,0`` is a value, not an option flag (argparse alone would reject it)."""
@@ -137,16 +152,48 @@ def test_cli_accepts_negative_grid_points(tmp_path, monkeypatch) -> None:
 
     def fake(args):
         seen.update(models=uic._parse_models(args.models),
-                    noise=uic._parse_noise_factors(args.noise_factor))
+                    noise=uic._parse_noise_factors(args.noise_factor),
+                    z=uic._parse_z_weights(args.z_weight))
         return 0
 
     monkeypatch.setattr(uic, "_cmd_synthesize", fake)
     assert uic.main(["synthesize", "--out", str(tmp_path), "--models", "-0.012,0",
-                     "0.02,-0.21", "--noise-factor", "psi=3"]) == 0
+                     "0.02,-0.21", "--noise-factor", "psi=3", "--z-weight", "p=1",
+                     "--z-weight", "r=2"]) == 0
     assert [(m[2], m[3]) for m in seen["models"]] == [(-0.012, 0.0), (0.02, -0.21)]
     assert seen["noise"] == {"psi": 3.0}
+    assert seen["z"] == {"p": 1.0, "r": 2.0}
     with pytest.raises(SystemExit):
         uic._parse_noise_factors(["psi"])
+    with pytest.raises(SystemExit, match="z-weight"):
+        uic._parse_z_weights(["q=0"])
+
+
+def test_cli_design_defaults_are_the_shipped_design(tmp_path, monkeypatch) -> None:
+    """``synthesize`` without design flags rebuilds the shipped set's design; ``--paper-design``
+    gives the appendix's; explicit items apply on top of either."""
+    from cz150_marl.baselines import uic
+
+    seen = []
+    monkeypatch.setattr(uic, "_cmd_synthesize", lambda a: seen.append(uic._design_options(a)) or 0)
+    base = ["synthesize", "--out", str(tmp_path)]
+    assert uic.main(base) == 0
+    assert uic.main(base + ["--paper-design"]) == 0
+    assert uic.main(base + ["--paper-design", "--z-weight", "p=1", "--delta-c-weight", "2"]) == 0
+    assert uic.main(base + ["--z-weight", "dR=2", "--noise-factor", "psi=1"]) == 0
+    shipped, paper, paper_p, tweaked = seen
+    assert shipped == {"delta_c_weight": uic.DESIGN_DELTA_C_WEIGHT,
+                       "noise_factors": uic.DESIGN_NOISE_FACTORS,
+                       "z_weights": uic.DESIGN_Z_WEIGHTS}
+    assert paper == {"delta_c_weight": 0.0, "noise_factors": {}, "z_weights": {}}
+    assert paper_p == {"delta_c_weight": 2.0, "noise_factors": {}, "z_weights": {"p": 1.0}}
+    assert tweaked["z_weights"] == {**uic.DESIGN_Z_WEIGHTS, "dR": 2.0}
+    assert tweaked["noise_factors"] == {"psi": 1.0}
+    # the shipped set was designed with exactly these defaults
+    popts = uic.load_controller_set()["meta"]["plant_options"]
+    assert popts == uic._plant_options(shipped)
+    with pytest.raises(SystemExit, match="delta-c-weight"):
+        uic.main(base + ["--delta-c-weight", "-1"])
 
 
 def test_plant_matches_nonlinear_step() -> None:
@@ -358,8 +405,8 @@ def test_nominal_flights_follow_all_20_patterns() -> None:
 def test_disturbed_stochastic_flights_complete() -> None:
     """Full SPEC 5 disturbances (wind, Dryden, noise, delay, initial offset) and stochastic
     Delta_C: a sample of 20 trials flies to the end. Known shortfall of the shipped set: 1 of
-    these 20 (seed 1015) departs in roll at its first turn (aileron clip binding), so the test
-    allows one failure; see the README, "Switched UIC baseline"."""
+    these 20 (seed 1010, pattern (-0.012, -0.21): the steep-descent turns are its weak spot) leaves
+    the path, so the test allows one failure; see the README, "Switched UIC baseline"."""
     from cz150_marl.envs.config import EnvConfig
     from cz150_marl.evaluation.trials import trial_seeds
 
