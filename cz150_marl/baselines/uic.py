@@ -62,6 +62,7 @@ __all__ = [
 ]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
+DEFAULT_SET = DATA_DIR / "uic_controllers.npz"
 #: The shipped design's departures from the paper's appendix design (README, "Departures"),
 #: the defaults of ``synthesize`` (``--paper-design`` drops them): the aerodynamic uncertainty
 #: Delta_C as a design disturbance (weight x its bounds); angular-rate weights raised to 1
@@ -70,7 +71,6 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 DESIGN_DELTA_C_WEIGHT = 5.0
 DESIGN_Z_WEIGHTS: dict[str, float] = {"p": 1.0, "q": 1.0, "r": 1.0, "dA": 1.0, "dR": 2.0}
 DESIGN_NOISE_FACTORS: dict[str, float] = {"psi": 3.0}
-DEFAULT_SET = DATA_DIR / "uic_controllers.npz"
 #: tracking_error columns (core.TRACKING_NAMES) making up y = [p q r V phi theta psi x y h]
 _Y_COLS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9)
 _H_COL = 9  # "down" in the tracking error; the plant measures h = -down
