@@ -361,6 +361,11 @@ class GameCore:
         command is delta_cmd_ref + u "limited as SPEC 1").
         """
         ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
+        return self._limited_command(ref_cmd, action, clip_action)
+
+    def _limited_command(self, ref_cmd: torch.Tensor, action: torch.Tensor,
+                         clip_action: bool) -> torch.Tensor:
+        """:meth:`command` from a known delta_cmd_ref (B, 4) (the step has it already)."""
         a = action.clamp(-1.0, 1.0) if clip_action else action
         cmd = ref_cmd + a * self.action_half
         return torch.minimum(torch.maximum(cmd, self.cmd_min), self.cmd_max)
@@ -404,7 +409,7 @@ class GameCore:
         dt = self.cfg.dt
         x = state["x"]
         ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
-        cmd = self.command(state, aircraft_action, clip_action)
+        cmd = self._limited_command(ref_cmd, aircraft_action, clip_action)
         queue = torch.cat((cmd.unsqueeze(1), state["cmd_queue"][:, :-1]), dim=1)
         applied = queue.gather(1, state["delay"].view(-1, 1, 1).expand(-1, 1, 4)).squeeze(1)
         mode = self.cfg.uncertainty
