@@ -54,23 +54,35 @@ __all__ = [
     "DESIGN_DELTA_C_WEIGHT",
     "DESIGN_NOISE_FACTORS",
     "DESIGN_Z_WEIGHTS",
+    "DESIGN_Z_WEIGHTS_AT",
     "DEFAULT_SET",
     "SwitchedUIC",
     "load_controller_set",
     "load_uic_policy",
     "main",
+    "model_plant_options",
 ]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_SET = DATA_DIR / "uic_controllers.npz"
 #: The shipped design's departures from the paper's appendix design (README, "Departures"),
 #: the defaults of ``synthesize`` (``--paper-design`` drops them): the aerodynamic uncertainty
-#: Delta_C as a design disturbance (weight x its bounds); angular-rate weights raised to 1
-#: (printed 1/(2 pi)), aileron / rudder state weights lowered to 1 / 2 (printed 5); heading
-#: noise weight x 3.
+#: Delta_C as a design disturbance (weight x its bounds); angular-rate weights raised to 3
+#: (printed 1/(2 pi); 1 at the grid points of ``DESIGN_Z_WEIGHTS_AT``), the bank-angle weight to
+#: 2.5 (printed 4/pi), aileron / rudder state weights lowered to 1 / 2 (printed 5); heading noise
+#: weight x 3.
 DESIGN_DELTA_C_WEIGHT = 5.0
-DESIGN_Z_WEIGHTS: dict[str, float] = {"p": 1.0, "q": 1.0, "r": 1.0, "dA": 1.0, "dR": 2.0}
+DESIGN_Z_WEIGHTS: dict[str, float] = {
+    "p": 3.0, "q": 3.0, "r": 3.0, "phi": 2.5, "dA": 1.0, "dR": 2.0,
+}
 DESIGN_NOISE_FACTORS: dict[str, float] = {"psi": 3.0}
+#: Per grid point (kappa, gamma) changes of ``DESIGN_Z_WEIGHTS``: the straight-level model and
+#: the four tightest steep turns keep the angular-rate weights at 1, which keeps their nominal
+#: switching transients (turn entry and exit) small enough for MPE < 1 m on every pattern.
+DESIGN_Z_WEIGHTS_AT: dict[tuple[float, float], dict[str, float]] = {
+    (k, g): {"p": 1.0, "q": 1.0, "r": 1.0}
+    for k, g in ((0.0, 0.0), (-0.02, -0.21), (-0.02, 0.21), (0.02, -0.21), (0.02, 0.21))
+}
 #: tracking_error columns (core.TRACKING_NAMES) making up y = [p q r V phi theta psi x y h]
 _Y_COLS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9)
 _H_COL = 9  # "down" in the tracking error; the plant measures h = -down
@@ -295,9 +307,15 @@ def _versions() -> dict[str, str]:
     return out
 
 
+def _at_key(kappa: float, gamma: float) -> str:
+    """JSON key of a grid point, e.g. ``"-0.02,0.21"``."""
+    return f"{float(kappa):g},{float(gamma):g}"
+
+
 def _plant_options(opts: Mapping[str, Any]) -> dict[str, Any]:
-    """The ``build_plant`` keywords of a synthesis run (stored with the set, so that ``verify``
-    and the tests rebuild exactly the plants it was designed for).
+    """The design of a synthesis run, as stored with the set: the ``build_plant`` keywords
+    common to all models plus ``z_weights_at`` ({"kappa,gamma": {name: weight}}), the per grid
+    point changes of ``z_weights`` (:func:`_resolve_plant_options` gives one model's keywords).
     """
     out: dict[str, Any] = {"delta_c_weight": float(opts.get("delta_c_weight", 0.0))}
     if opts.get("surface_units", "rad") != "rad":
@@ -305,7 +323,38 @@ def _plant_options(opts: Mapping[str, Any]) -> dict[str, Any]:
     for key in ("noise_factors", "z_weights"):
         if opts.get(key):
             out[key] = {str(k): float(v) for k, v in opts[key].items()}
+    at = {(_at_key(*kg) if isinstance(kg, tuple) else str(kg)):
+          {str(n): float(w) for n, w in zw.items()}
+          for kg, zw in (opts.get("z_weights_at") or {}).items() if zw}
+    if at:
+        out["z_weights_at"] = dict(sorted(at.items()))
     return out
+
+
+def _resolve_plant_options(design: Mapping[str, Any], kappa: float, gamma: float
+                           ) -> dict[str, Any]:
+    """``build_plant`` keywords of the model at (kappa, gamma) under a stored ``design``
+    (:func:`_plant_options`): its ``z_weights`` updated by the grid point's ``z_weights_at``.
+    """
+    out = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in design.items()
+           if k != "z_weights_at"}
+    for key, zw in (design.get("z_weights_at") or {}).items():
+        k, g = (float(v) for v in str(key).split(","))
+        if math.isclose(k, kappa, abs_tol=1e-9) and math.isclose(g, gamma, abs_tol=1e-9):
+            out["z_weights"] = {**out.get("z_weights", {}), **zw}
+    return out
+
+
+def model_plant_options(controllers: Mapping[str, Any], m: int) -> dict[str, Any]:
+    """``build_plant`` keywords model ``m`` of a loaded set was designed with (so that a check
+    rebuilds exactly its plant): stored per model, or resolved from the set's design.
+    """
+    meta = controllers["meta"]
+    models = meta.get("models") or []
+    if m < len(models) and "plant_options" in models[m]:
+        return dict(models[m]["plant_options"])
+    return _resolve_plant_options(meta.get("plant_options", {}),
+                                  float(controllers["kappa"][m]), float(controllers["gamma"][m]))
 
 
 def _parse_named(specs: Sequence[str] | None, flag: str, check) -> dict[str, float]:
@@ -325,8 +374,10 @@ def _parse_named(specs: Sequence[str] | None, flag: str, check) -> dict[str, flo
 
 def _design_options(args: argparse.Namespace) -> dict[str, Any]:
     """Plant design options of ``synthesize``: the shipped design (``DESIGN_*``) or, with
-    ``--paper-design``, the paper's; then the explicit ``--delta-c-weight``, ``--z-weight`` and
-    ``--noise-factor`` items on top.
+    ``--paper-design``, the paper's; then the explicit ``--delta-c-weight``, ``--z-weight``,
+    ``--z-weight-at`` and ``--noise-factor`` items on top. An explicit ``--z-weight NAME=W``
+    applies to every model (it drops NAME from the per grid point changes);
+    ``--z-weight-at K,G:NAME=W`` changes one model's.
     """
     paper = bool(getattr(args, "paper_design", False))
     dcw = args.delta_c_weight
@@ -337,8 +388,20 @@ def _design_options(args: argparse.Namespace) -> dict[str, Any]:
     noise = {} if paper else dict(DESIGN_NOISE_FACTORS)
     noise.update(_parse_noise_factors(args.noise_factor))
     zw = {} if paper else dict(DESIGN_Z_WEIGHTS)
-    zw.update(_parse_z_weights(args.z_weight))
-    return {"delta_c_weight": float(dcw), "noise_factors": noise, "z_weights": zw}
+    explicit = _parse_z_weights(args.z_weight)
+    zw.update(explicit)
+    at: dict[tuple[float, float], dict[str, float]] = {} if paper else {
+        kg: {n: w for n, w in d.items() if n not in explicit}
+        for kg, d in DESIGN_Z_WEIGHTS_AT.items()}
+    for spec in getattr(args, "z_weight_at", None) or ():
+        point, sep, item = spec.partition(":")
+        if not sep:
+            raise SystemExit(f"--z-weight-at {spec!r}: want K,G:NAME=WEIGHT")
+        (_, _, k, g), = _parse_models([point.strip()])
+        at.setdefault((k, g), {}).update(_parse_z_weights([item]))
+    at = {kg: d for kg, d in at.items() if d}
+    return {"delta_c_weight": float(dcw), "noise_factors": noise, "z_weights": zw,
+            "z_weights_at": at}
 
 
 def _parse_noise_factors(specs: Sequence[str] | None) -> dict[str, float]:
@@ -364,7 +427,8 @@ def _synth_one(job: tuple[int, int, float, float, dict[str, Any], str]) -> dict[
     t0 = time.perf_counter()
     summary: dict[str, Any] = {"index": [i, j], "kappa": kappa, "gamma": gamma}
     try:
-        plant_opts = _plant_options(opts)
+        design = _plant_options(opts)
+        plant_opts = _resolve_plant_options(design, kappa, gamma)
         plant, info = build_plant(kappa, gamma, index=(i, j), dt=opts["dt"], **plant_opts)
         ctrl = synthesize(plant, N=opts["N"], relax=opts["relax"], solver=opts["solver"],
                           check=True, analysis=opts["analysis"], horizon=opts["horizon"])
@@ -379,6 +443,7 @@ def _synth_one(job: tuple[int, int, float, float, dict[str, Any], str]) -> dict[
             "synthesis": {k: v for k, v in ctrl.info.items() if k != "verification"},
             "wall_s": time.perf_counter() - t0,
             "plant_options": plant_opts,
+            "design": design,
         }
         arrays = {
             "AK": ctrl.AK, "BK": ctrl.BK, "CK": ctrl.CK, "DK": ctrl.DK, "P": ctrl.P,
@@ -424,17 +489,17 @@ def assemble(out_dir: str | os.PathLike, opts: Mapping[str, Any] | None = None,
     grid = {(round(k, 9), round(g, 9)) for k in K_CON for g in GAMMA_CON}
     have = {(round(float(d["kappa"]), 9), round(float(d["gamma"]), 9)) for d in loaded}
     opts = dict(opts or {})
-    plant_opts = [m.get("plant_options", {"delta_c_weight": 0.0}) for m in metas]
-    if any(po != plant_opts[0] for po in plant_opts):
-        raise ValueError(f"{out_dir / 'parts'}: parts designed with different plant options "
-                         f"({sorted({json.dumps(po, sort_keys=True) for po in plant_opts})}); "
+    designs = [m.get("design", m.get("plant_options", {"delta_c_weight": 0.0})) for m in metas]
+    if any(d != designs[0] for d in designs):
+        raise ValueError(f"{out_dir / 'parts'}: parts synthesised with different designs "
+                         f"({sorted({json.dumps(d, sort_keys=True) for d in designs})}); "
                          "synthesise them again with one setting")
     meta = {
         "description": "switched UIC controller set (cz150_marl.baselines.uic)",
         "dt": metas[0].get("dt", opts.get("dt", 0.04)),
         "N": int(arrays["AK"].shape[1] - 1),
         "relax": metas[0]["synthesis"].get("relax"),
-        "plant_options": plant_opts[0],
+        "plant_options": designs[0],
         "solver": metas[0]["synthesis"].get("solver"),
         "n_models": len(loaded),
         "complete": have >= grid,
@@ -451,6 +516,7 @@ def assemble(out_dir: str | os.PathLike, opts: Mapping[str, Any] | None = None,
             {k: m[k] for k in ("kappa", "gamma", "index", "xi_min", "xi", "level_target",
                                "delta_cmd_trim", "trim_state", "course_offset", "open_loop_rho",
                                "wall_s")}
+            | {"plant_options": m.get("plant_options", designs[0])}
             | {"verification": {k: m["verification"].get(k) for k in
                                 ("ok", "ok_level", "ok_stable", "ok_lower", "xi_method",
                                  "xi_target", "xi_analysis", "rho_tail", "rho_k",
@@ -467,7 +533,7 @@ def assemble(out_dir: str | os.PathLike, opts: Mapping[str, Any] | None = None,
     return out
 
 
-_NEG_MODEL = re.compile(r"^-\d*\.?\d+,\s*-?\d*\.?\d+$")
+_NEG_MODEL = re.compile(r"^-\d*\.?\d+,\s*-?\d*\.?\d+(:.*)?$")
 
 
 def _parse_models(specs: Sequence[str] | None) -> list[tuple[int, int, float, float]]:
@@ -552,11 +618,10 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from cz150_marl.baselines.uic_synthesis import UICController, verify
 
     cs = load_controller_set(args.path)
-    popts = cs["meta"].get("plant_options", {})
     bad = 0
     for m in range(len(cs["kappa"])):
         k, g = float(cs["kappa"][m]), float(cs["gamma"][m])
-        plant, _ = build_plant(k, g, **popts)
+        plant, _ = build_plant(k, g, **model_plant_options(cs, m))
         ctrl = UICController(AK=cs["AK"][m], BK=cs["BK"][m], CK=cs["CK"][m], DK=cs["DK"][m],
                              xi_min=float(cs["xi_min"][m]), xi=float(cs["xi"][m]),
                              level_target=float(cs["level_target"][m]), P=cs["P"][m])
@@ -601,7 +666,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         f"repeatable (default {_fmt_named(DESIGN_NOISE_FACTORS)})")
     s.add_argument("--z-weight", action="append", default=None, metavar="NAME=WEIGHT",
                    help="replace one performance weight of z (names: uic_plants.Z_NAMES), e.g. "
-                        f"p=1; repeatable (default {_fmt_named(DESIGN_Z_WEIGHTS)})")
+                        f"p=1, for every model; repeatable (default "
+                        f"{_fmt_named(DESIGN_Z_WEIGHTS)}, with the changes of "
+                        "DESIGN_Z_WEIGHTS_AT at single grid points)")
+    s.add_argument("--z-weight-at", action="append", default=None, metavar="K,G:NAME=WEIGHT",
+                   help="replace one performance weight at one grid point only, e.g. "
+                        "0.02,0.21:p=1; repeatable")
     s.add_argument("--surface-units", default="rad", choices=("rad", "pwm"),
                    help="unit of the surface actuator states in the design (their weight 5 and "
                         "Lambda's 0.2 apply per rad, or per ms of PWM as in the authors' design)")

@@ -7,6 +7,7 @@ The shipped set (``cz150_marl/baselines/data/uic_controllers.npz``) is rebuilt b
 
 from __future__ import annotations
 
+import argparse
 import math
 
 import numpy as np
@@ -42,9 +43,13 @@ def cset() -> dict:
 
 @pytest.fixture(scope="module")
 def plants(cset: dict) -> dict[tuple[float, float], Plant]:
-    """Freshly built plants with the disturbance model the shipped set was designed for."""
-    opts = cset["meta"].get("plant_options", {})
-    return {(k, g): build_plant(k, g, **opts)[0] for k in K_CON for g in GAMMA_CON}
+    """Freshly built plants with the design each shipped model was synthesised for."""
+    from cz150_marl.baselines.uic import model_plant_options
+
+    return {(float(cset["kappa"][m]), float(cset["gamma"][m])):
+            build_plant(float(cset["kappa"][m]), float(cset["gamma"][m]),
+                        **model_plant_options(cset, m))[0]
+            for m in range(len(cset["kappa"]))}
 
 
 def _ctrl(cs: dict, m: int) -> UICController:
@@ -181,19 +186,86 @@ def test_cli_design_defaults_are_the_shipped_design(tmp_path, monkeypatch) -> No
     assert uic.main(base + ["--paper-design"]) == 0
     assert uic.main(base + ["--paper-design", "--z-weight", "p=1", "--delta-c-weight", "2"]) == 0
     assert uic.main(base + ["--z-weight", "dR=2", "--noise-factor", "psi=1"]) == 0
-    shipped, paper, paper_p, tweaked = seen
+    assert uic.main(base + ["--z-weight-at", "-0.02,0.21:p=3", "--z-weight-at=0,0:dA=4"]) == 0
+    shipped, paper, paper_p, tweaked, at = seen
     assert shipped == {"delta_c_weight": uic.DESIGN_DELTA_C_WEIGHT,
                        "noise_factors": uic.DESIGN_NOISE_FACTORS,
-                       "z_weights": uic.DESIGN_Z_WEIGHTS}
-    assert paper == {"delta_c_weight": 0.0, "noise_factors": {}, "z_weights": {}}
-    assert paper_p == {"delta_c_weight": 2.0, "noise_factors": {}, "z_weights": {"p": 1.0}}
+                       "z_weights": uic.DESIGN_Z_WEIGHTS,
+                       "z_weights_at": uic.DESIGN_Z_WEIGHTS_AT}
+    assert paper == {"delta_c_weight": 0.0, "noise_factors": {}, "z_weights": {},
+                     "z_weights_at": {}}
+    assert paper_p == {"delta_c_weight": 2.0, "noise_factors": {}, "z_weights": {"p": 1.0},
+                       "z_weights_at": {}}
     assert tweaked["z_weights"] == {**uic.DESIGN_Z_WEIGHTS, "dR": 2.0}
     assert tweaked["noise_factors"] == {"psi": 1.0}
-    # the shipped set was designed with exactly these defaults
-    popts = uic.load_controller_set()["meta"]["plant_options"]
-    assert popts == uic._plant_options(shipped)
+    assert at["z_weights_at"][(-0.02, 0.21)] == {**uic.DESIGN_Z_WEIGHTS_AT[(-0.02, 0.21)],
+                                                 "p": 3.0}
+    assert at["z_weights_at"][(0.0, 0.0)] == {**uic.DESIGN_Z_WEIGHTS_AT[(0.0, 0.0)], "dA": 4.0}
+    # an explicit --z-weight holds for every model: it drops that name's per-point changes
+    uniform = uic._design_options(argparse.Namespace(
+        paper_design=False, delta_c_weight=None, noise_factor=None,
+        z_weight=["p=2", "q=2", "r=2"], z_weight_at=None))
+    assert uniform["z_weights_at"] == {}
+    # the shipped set was designed with exactly these defaults, each model with its own weights
+    cs = uic.load_controller_set()
+    assert cs["meta"]["plant_options"] == uic._plant_options(shipped)
+    for m in range(len(cs["kappa"])):
+        kg = (float(cs["kappa"][m]), float(cs["gamma"][m]))
+        expect = {**uic.DESIGN_Z_WEIGHTS, **uic.DESIGN_Z_WEIGHTS_AT.get(kg, {})}
+        assert uic.model_plant_options(cs, m)["z_weights"] == expect, kg
+    with pytest.raises(SystemExit, match="not a grid point"):
+        uic.main(base + ["--z-weight-at", "0.05,0:p=1"])
+    with pytest.raises(SystemExit, match="K,G:NAME"):
+        uic.main(base + ["--z-weight-at", "0,0"])
     with pytest.raises(SystemExit, match="delta-c-weight"):
         uic.main(base + ["--delta-c-weight", "-1"])
+
+
+def _fake_part(parts, i: int, j: int, kappa: float, gamma: float, design: dict) -> None:
+    """A part file as ``synthesize`` writes it, with 1-state placeholder matrices."""
+    import json
+
+    from cz150_marl.baselines import uic
+
+    ver = {"ok": True, "ok_level": True, "ok_stable": True, "ok_lower": True,
+           "xi_method": "certificate", "xi_target": 2.0, "xi_analysis": 1.5, "rho_tail": 0.9,
+           "rho_k": [0.9], "lower_bound": 1.0, "errors": []}
+    meta = {"kappa": kappa, "gamma": gamma, "index": [i, j], "xi_min": 1.0, "xi": 1.3,
+            "level_target": 1.3, "delta_cmd_trim": [0.0] * 4, "trim_state": [0.0] * 16,
+            "course_offset": 0.0, "open_loop_rho": 1.0, "wall_s": 1.0, "verification": ver,
+            "synthesis": {"relax": 1.3, "solver": "CLARABEL", "sdp1": {"wall_s": 1.0},
+                          "sdp2": {"wall_s": 1.0}, "controller": {"wall_s": 1.0}},
+            "plant_options": uic._resolve_plant_options(design, kappa, gamma),
+            "design": design}
+    z = np.zeros((6, 1, 1))
+    np.savez(parts / uic._part_name(i, j), AK=z, BK=z, CK=z, DK=z, P=z,
+             trim_state=np.zeros(16), delta_cmd_trim=np.zeros(4), kappa=np.array(kappa),
+             gamma=np.array(gamma), xi_min=np.array(1.0), xi=np.array(1.3),
+             level_target=np.array(1.3), meta_json=np.array(json.dumps(meta)))
+
+
+def test_assemble_keeps_per_model_design_and_refuses_mixed_runs(tmp_path) -> None:
+    """Per grid point weights end up in each model's ``plant_options`` (what ``verify`` and the
+    tests rebuild); parts of two different synthesis runs are refused."""
+    from cz150_marl.baselines import uic
+
+    design = {"delta_c_weight": 5.0, "z_weights": {"p": 3.0, "dR": 2.0},
+              "z_weights_at": {"0,0": {"p": 1.0}}}
+    parts = tmp_path / "parts"
+    parts.mkdir()
+    _fake_part(parts, 2, 2, 0.0, 0.0, design)
+    _fake_part(parts, 3, 2, 0.012, 0.0, design)
+    out = uic.assemble(tmp_path)
+    cs = uic.load_controller_set(out)
+    assert cs["meta"]["plant_options"] == design
+    by_point = {(float(cs["kappa"][m]), float(cs["gamma"][m])): uic.model_plant_options(cs, m)
+                for m in range(2)}
+    assert by_point[(0.0, 0.0)]["z_weights"] == {"p": 1.0, "dR": 2.0}
+    assert by_point[(0.012, 0.0)]["z_weights"] == {"p": 3.0, "dR": 2.0}
+    assert "z_weights_at" not in by_point[(0.0, 0.0)]
+    _fake_part(parts, 4, 2, 0.02, 0.0, {**design, "delta_c_weight": 2.0})
+    with pytest.raises(ValueError, match="different designs"):
+        uic.assemble(tmp_path)
 
 
 def test_plant_matches_nonlinear_step() -> None:
@@ -404,12 +476,12 @@ def test_nominal_flights_follow_all_20_patterns() -> None:
 @needs_set
 def test_disturbed_stochastic_flights_complete() -> None:
     """Full SPEC 5 disturbances (wind, Dryden, noise, delay, initial offset) and stochastic
-    Delta_C: a sample of 20 trials flies to the end. Known shortfall of the shipped set: 1 of
-    these 20 (seed 1010, pattern (-0.012, -0.21): the steep-descent turns are its weak spot) leaves
-    the path, so the test allows one failure; see the README, "Switched UIC baseline"."""
+    Delta_C: a sample of 20 trials flies to the end. (Over 1000 trials the shipped set still
+    fails about 5 %, mostly in the steep-descent turns; see the README, "Switched UIC
+    baseline".)"""
     from cz150_marl.envs.config import EnvConfig
     from cz150_marl.evaluation.trials import trial_seeds
 
     res, _ = _fly(EnvConfig(), "stochastic", trial_seeds(20, 1000))
-    assert int(res["failed"].sum()) <= 1, (res["steps"], res["maxpe"])
+    assert not res["failed"].any(), (res["steps"], res["maxpe"])
     assert np.all(np.isfinite(res["mpe"]))
