@@ -54,7 +54,6 @@ __all__ = [
     "DESIGN_DELTA_C_WEIGHT",
     "DESIGN_NOISE_FACTORS",
     "DESIGN_Z_WEIGHTS",
-    "DESIGN_Z_WEIGHTS_AT",
     "DEFAULT_SET",
     "SwitchedUIC",
     "load_controller_set",
@@ -67,22 +66,15 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_SET = DATA_DIR / "uic_controllers.npz"
 #: The shipped design's departures from the paper's appendix design (README, "Departures"),
 #: the defaults of ``synthesize`` (``--paper-design`` drops them): the aerodynamic uncertainty
-#: Delta_C as a design disturbance (weight x its bounds); angular-rate weights raised to 3
-#: (printed 1/(2 pi); 1 at the grid points of ``DESIGN_Z_WEIGHTS_AT``), the bank-angle weight to
-#: 2.5 (printed 4/pi), aileron / rudder state weights lowered to 1 / 2 (printed 5); heading noise
-#: weight x 3.
+#: Delta_C as a design disturbance (weight x its bounds); angular-rate weights raised to 1
+#: (printed 1/(2 pi)) and the bank-angle weight to 2.5 (printed 4/pi); aileron / rudder state
+#: weights lowered to 1 / 2 (printed 5); heading noise weight x 3. The same for all 25 models
+#: (``--z-weight-at`` changes single models).
 DESIGN_DELTA_C_WEIGHT = 5.0
 DESIGN_Z_WEIGHTS: dict[str, float] = {
-    "p": 3.0, "q": 3.0, "r": 3.0, "phi": 2.5, "dA": 1.0, "dR": 2.0,
+    "p": 1.0, "q": 1.0, "r": 1.0, "phi": 2.5, "dA": 1.0, "dR": 2.0,
 }
 DESIGN_NOISE_FACTORS: dict[str, float] = {"psi": 3.0}
-#: Per grid point (kappa, gamma) changes of ``DESIGN_Z_WEIGHTS``: the straight-level model and
-#: the four tightest steep turns keep the angular-rate weights at 1, which keeps their nominal
-#: switching transients (turn entry and exit) small enough for MPE < 1 m on every pattern.
-DESIGN_Z_WEIGHTS_AT: dict[tuple[float, float], dict[str, float]] = {
-    (k, g): {"p": 1.0, "q": 1.0, "r": 1.0}
-    for k, g in ((0.0, 0.0), (-0.02, -0.21), (-0.02, 0.21), (0.02, -0.21), (0.02, 0.21))
-}
 #: tracking_error columns (core.TRACKING_NAMES) making up y = [p q r V phi theta psi x y h]
 _Y_COLS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9)
 _H_COL = 9  # "down" in the tracking error; the plant measures h = -down
@@ -374,10 +366,9 @@ def _parse_named(specs: Sequence[str] | None, flag: str, check) -> dict[str, flo
 
 def _design_options(args: argparse.Namespace) -> dict[str, Any]:
     """Plant design options of ``synthesize``: the shipped design (``DESIGN_*``) or, with
-    ``--paper-design``, the paper's; then the explicit ``--delta-c-weight``, ``--z-weight``,
-    ``--z-weight-at`` and ``--noise-factor`` items on top. An explicit ``--z-weight NAME=W``
-    applies to every model (it drops NAME from the per grid point changes);
-    ``--z-weight-at K,G:NAME=W`` changes one model's.
+    ``--paper-design``, the paper's; then the explicit ``--delta-c-weight``, ``--z-weight``
+    (every model), ``--z-weight-at K,G:NAME=W`` (one model, on top of ``--z-weight``) and
+    ``--noise-factor`` items on top.
     """
     paper = bool(getattr(args, "paper_design", False))
     dcw = args.delta_c_weight
@@ -388,18 +379,14 @@ def _design_options(args: argparse.Namespace) -> dict[str, Any]:
     noise = {} if paper else dict(DESIGN_NOISE_FACTORS)
     noise.update(_parse_noise_factors(args.noise_factor))
     zw = {} if paper else dict(DESIGN_Z_WEIGHTS)
-    explicit = _parse_z_weights(args.z_weight)
-    zw.update(explicit)
-    at: dict[tuple[float, float], dict[str, float]] = {} if paper else {
-        kg: {n: w for n, w in d.items() if n not in explicit}
-        for kg, d in DESIGN_Z_WEIGHTS_AT.items()}
+    zw.update(_parse_z_weights(args.z_weight))
+    at: dict[tuple[float, float], dict[str, float]] = {}
     for spec in getattr(args, "z_weight_at", None) or ():
         point, sep, item = spec.partition(":")
         if not sep:
             raise SystemExit(f"--z-weight-at {spec!r}: want K,G:NAME=WEIGHT")
         (_, _, k, g), = _parse_models([point.strip()])
         at.setdefault((k, g), {}).update(_parse_z_weights([item]))
-    at = {kg: d for kg, d in at.items() if d}
     return {"delta_c_weight": float(dcw), "noise_factors": noise, "z_weights": zw,
             "z_weights_at": at}
 
@@ -667,11 +654,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     s.add_argument("--z-weight", action="append", default=None, metavar="NAME=WEIGHT",
                    help="replace one performance weight of z (names: uic_plants.Z_NAMES), e.g. "
                         f"p=1, for every model; repeatable (default "
-                        f"{_fmt_named(DESIGN_Z_WEIGHTS)}, with the changes of "
-                        "DESIGN_Z_WEIGHTS_AT at single grid points)")
+                        f"{_fmt_named(DESIGN_Z_WEIGHTS)})")
     s.add_argument("--z-weight-at", action="append", default=None, metavar="K,G:NAME=WEIGHT",
-                   help="replace one performance weight at one grid point only, e.g. "
-                        "0.02,0.21:p=1; repeatable")
+                   help="replace one performance weight at one grid point only (on top of "
+                        "--z-weight), e.g. 0.02,0.21:p=3; repeatable")
     s.add_argument("--surface-units", default="rad", choices=("rad", "pwm"),
                    help="unit of the surface actuator states in the design (their weight 5 and "
                         "Lambda's 0.2 apply per rad, or per ms of PWM as in the authors' design)")

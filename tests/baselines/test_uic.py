@@ -7,7 +7,6 @@ The shipped set (``cz150_marl/baselines/data/uic_controllers.npz``) is rebuilt b
 
 from __future__ import annotations
 
-import argparse
 import math
 
 import numpy as np
@@ -190,29 +189,24 @@ def test_cli_design_defaults_are_the_shipped_design(tmp_path, monkeypatch) -> No
     shipped, paper, paper_p, tweaked, at = seen
     assert shipped == {"delta_c_weight": uic.DESIGN_DELTA_C_WEIGHT,
                        "noise_factors": uic.DESIGN_NOISE_FACTORS,
-                       "z_weights": uic.DESIGN_Z_WEIGHTS,
-                       "z_weights_at": uic.DESIGN_Z_WEIGHTS_AT}
+                       "z_weights": uic.DESIGN_Z_WEIGHTS, "z_weights_at": {}}
     assert paper == {"delta_c_weight": 0.0, "noise_factors": {}, "z_weights": {},
                      "z_weights_at": {}}
     assert paper_p == {"delta_c_weight": 2.0, "noise_factors": {}, "z_weights": {"p": 1.0},
                        "z_weights_at": {}}
     assert tweaked["z_weights"] == {**uic.DESIGN_Z_WEIGHTS, "dR": 2.0}
     assert tweaked["noise_factors"] == {"psi": 1.0}
-    assert at["z_weights_at"][(-0.02, 0.21)] == {**uic.DESIGN_Z_WEIGHTS_AT[(-0.02, 0.21)],
-                                                 "p": 3.0}
-    assert at["z_weights_at"][(0.0, 0.0)] == {**uic.DESIGN_Z_WEIGHTS_AT[(0.0, 0.0)], "dA": 4.0}
-    # an explicit --z-weight holds for every model: it drops that name's per-point changes
-    uniform = uic._design_options(argparse.Namespace(
-        paper_design=False, delta_c_weight=None, noise_factor=None,
-        z_weight=["p=2", "q=2", "r=2"], z_weight_at=None))
-    assert uniform["z_weights_at"] == {}
-    # the shipped set was designed with exactly these defaults, each model with its own weights
+    assert at["z_weights_at"] == {(-0.02, 0.21): {"p": 3.0}, (0.0, 0.0): {"dA": 4.0}}
+    design = uic._plant_options(at)
+    assert design["z_weights_at"] == {"-0.02,0.21": {"p": 3.0}, "0,0": {"dA": 4.0}}
+    assert uic._resolve_plant_options(design, -0.02, 0.21)["z_weights"] == {
+        **uic.DESIGN_Z_WEIGHTS, "p": 3.0}
+    assert uic._resolve_plant_options(design, 0.02, 0.21)["z_weights"] == uic.DESIGN_Z_WEIGHTS
+    # the shipped set was designed with exactly these defaults, every model alike
     cs = uic.load_controller_set()
     assert cs["meta"]["plant_options"] == uic._plant_options(shipped)
     for m in range(len(cs["kappa"])):
-        kg = (float(cs["kappa"][m]), float(cs["gamma"][m]))
-        expect = {**uic.DESIGN_Z_WEIGHTS, **uic.DESIGN_Z_WEIGHTS_AT.get(kg, {})}
-        assert uic.model_plant_options(cs, m)["z_weights"] == expect, kg
+        assert uic.model_plant_options(cs, m)["z_weights"] == uic.DESIGN_Z_WEIGHTS
     with pytest.raises(SystemExit, match="not a grid point"):
         uic.main(base + ["--z-weight-at", "0.05,0:p=1"])
     with pytest.raises(SystemExit, match="K,G:NAME"):
