@@ -471,7 +471,7 @@ def test_nominal_flights_follow_all_20_patterns() -> None:
 def test_disturbed_stochastic_flights_complete() -> None:
     """Full SPEC 5 disturbances (wind, Dryden, noise, delay, initial offset) and stochastic
     Delta_C: a sample of 20 trials flies to the end. (Over 1000 trials the shipped set still
-    fails about 5 %, mostly in the steep-descent turns; see the README, "Switched UIC
+    fails 0.4-0.8 %, on the |kappa| = 0.02 patterns; see the README, "Switched UIC
     baseline".)"""
     from cz150_marl.envs.config import EnvConfig
     from cz150_marl.evaluation.trials import trial_seeds
