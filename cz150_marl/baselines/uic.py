@@ -14,7 +14,8 @@ done, then assembles every part found into ``DIR/uic_controllers.npz`` + ``.json
 shipped with the package, default ``DIR`` = ``cz150_marl/baselines/data``). Evaluation only
 loads that file; no solver is needed. Without design flags it rebuilds the shipped set's design
 (``DESIGN_*`` below); ``--paper-design`` gives the paper's appendix design, and
-``--delta-c-weight``, ``--z-weight NAME=W`` and ``--noise-factor NAME=F`` change single items.
+``--delta-c-weight``, ``--z-weight NAME=W`` (every model), ``--z-weight-at K,G:NAME=W`` (one
+model) and ``--noise-factor NAME=F`` change single items.
 
 Policy: :class:`SwitchedUIC` drives the aircraft of the batched env as a fixed opponent
 (``uses_context = True``, see :mod:`cz150_marl.envs.torchrl_env`). Per step and per env:
@@ -315,8 +316,7 @@ def _plant_options(opts: Mapping[str, Any]) -> dict[str, Any]:
     for key in ("noise_factors", "z_weights"):
         if opts.get(key):
             out[key] = {str(k): float(v) for k, v in opts[key].items()}
-    at = {(_at_key(*kg) if isinstance(kg, tuple) else str(kg)):
-          {str(n): float(w) for n, w in zw.items()}
+    at = {_at_key(*kg): {str(n): float(w) for n, w in zw.items()}
           for kg, zw in (opts.get("z_weights_at") or {}).items() if zw}
     if at:
         out["z_weights_at"] = dict(sorted(at.items()))
