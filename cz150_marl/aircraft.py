@@ -130,14 +130,29 @@ class ActuatorParams:
 
 @dataclass(frozen=True)
 class UncertaintyBounds:
-    """Amplitude and per-step rate bounds of Delta_C (paper appendix), order X, Y, Z, L, M, N."""
+    """Amplitude and rate bounds of Delta_C (paper appendix), order X, Y, Z, L, M, N.
+
+    ``rate_min`` / ``rate_max`` are nu_minus / nu_plus in 1/s: the per-step change is bounded by
+    nu * dt. ``rate_per="step"`` reads them per control step instead (the harsher reading of an
+    earlier version of this project; docs/modelling.md, "Coefficient process"). ``initial``:
+    Delta_C_0 drawn uniform in the amplitude box (default) or ``"zero"`` (a diagnostic and
+    curriculum option).
+    """
 
     delta_min: tuple[float, ...] = (-0.0258, -0.0510, -0.0872, -0.0204, -0.0330, -0.0084)
     delta_max: tuple[float, ...] = (0.0258, 0.0510, 0.0872, 0.0204, 0.0330, 0.0084)
     rate_min: tuple[float, ...] = (-0.0180, -0.0289, -0.0598, -0.0128, -0.0299, -0.0044)
     rate_max: tuple[float, ...] = (0.0175, 0.0287, 0.0606, 0.0128, 0.0299, 0.0044)
+    rate_per: str = "second"
+    initial: str = "uniform"
 
     def __post_init__(self) -> None:
+        if self.initial not in ("uniform", "zero"):
+            raise ValueError(f"uncertainty.initial must be 'uniform' or 'zero', "
+                             f"got {self.initial!r}")
+        if self.rate_per not in ("second", "step"):
+            raise ValueError(f"uncertainty.rate_per must be 'second' or 'step', "
+                             f"got {self.rate_per!r}")
         for name in ("delta_min", "delta_max", "rate_min", "rate_max"):
             if len(getattr(self, name)) != 6:
                 raise ValueError(f"uncertainty.{name} must have 6 entries (X, Y, Z, L, M, N)")

@@ -1,37 +1,57 @@
-"""Delta_C process (SPEC 6): amplitude and rate bounds hold for any action sequence."""
+"""Delta_C process: amplitude and per-step rate boxes hold for any action sequence; the action
+maps onto the feasible interval; the stochastic mode is uniform on it; Delta_C_0 is drawn."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import pytest
 import torch
 
-from cz150_marl.aircraft import AircraftParams
+from cz150_marl.aircraft import AircraftParams, UncertaintyBounds
 from cz150_marl.envs import EnvConfig, GameCore
 from cz150_marl.uncertainty import MODES, UncertaintyProcess
 
 BOUNDS = AircraftParams().uncertainty
 F64 = torch.float64
+DT = 0.04
 
 
 def _actions(kind: str, steps: int, batch: int) -> torch.Tensor:
     g = torch.Generator().manual_seed(0)
     if kind == "uniform":
         return torch.rand(steps, batch, 6, generator=g, dtype=F64) * 2 - 1
-    if kind == "extreme":  # far outside [-1, 1], bang-bang with random signs, plus inf
+    if kind == "extreme":  # far outside [-1, 1], bang-bang with random signs, plus inf and NaN
         a = torch.sign(torch.randn(steps, batch, 6, generator=g, dtype=F64)) * 1e6
         a[::7] = float("inf")
         a[3::7] = -float("inf")
+        a[5::11] = float("nan")
         return a
     if kind == "saturate_up":
         return torch.full((steps, batch, 6), 5.0, dtype=F64)
+    if kind == "adversarial":  # bang-bang that reverses at the bounds (a chattering adversary)
+        return torch.sign(torch.sin(torch.arange(steps, dtype=F64) / 17.0)).view(-1, 1, 1) \
+            .expand(steps, batch, 6).clone()
     raise ValueError(kind)
 
 
-@pytest.mark.parametrize("kind", ["uniform", "extreme", "saturate_up"])
-def test_delta_c_stays_in_box_and_rate_bounds(kind: str) -> None:
-    proc = UncertaintyProcess(BOUNDS, "adversarial", dtype=F64)
+def test_rate_bounds_are_per_second_by_default() -> None:
+    proc = UncertaintyProcess(BOUNDS, "adversarial", dtype=F64, dt=DT)
+    torch.testing.assert_close(proc.step_max, DT * torch.tensor(BOUNDS.rate_max, dtype=F64))
+    torch.testing.assert_close(proc.step_min, DT * torch.tensor(BOUNDS.rate_min, dtype=F64))
+    per_step = UncertaintyProcess(dataclasses.replace(BOUNDS, rate_per="step"), dtype=F64, dt=DT)
+    torch.testing.assert_close(per_step.step_max, torch.tensor(BOUNDS.rate_max, dtype=F64))
+    with pytest.raises(ValueError, match="rate_per"):
+        UncertaintyBounds(rate_per="minute")
+
+
+@pytest.mark.parametrize("rate_per", ["second", "step"])
+@pytest.mark.parametrize("kind", ["uniform", "extreme", "saturate_up", "adversarial"])
+def test_delta_c_stays_in_both_boxes(kind: str, rate_per: str) -> None:
+    bounds = dataclasses.replace(BOUNDS, rate_per=rate_per)
+    proc = UncertaintyProcess(bounds, "adversarial", dtype=F64, dt=DT)
     acts = _actions(kind, 400, 64)
-    d = torch.zeros(64, 6, dtype=F64)
+    d = proc.initial(torch.rand(64, 6, generator=torch.Generator().manual_seed(2), dtype=F64))
     lo, hi = proc.delta_min, proc.delta_max
     tol = 1e-12
     for a in acts:
@@ -39,38 +59,72 @@ def test_delta_c_stays_in_box_and_rate_bounds(kind: str) -> None:
         assert torch.isfinite(new).all()
         assert (new >= lo - tol).all() and (new <= hi + tol).all()
         change = new - d
-        assert (change >= proc.rate_min - tol).all() and (change <= proc.rate_max + tol).all()
+        assert (change >= proc.step_min - tol).all() and (change <= proc.step_max + tol).all()
         d = new
     if kind == "saturate_up":  # a constant push reaches the upper bound (the box is reachable)
         torch.testing.assert_close(d, hi.expand_as(d))
 
 
-def test_rate_map_is_affine_onto_the_rate_box() -> None:
-    proc = UncertaintyProcess(BOUNDS, dtype=F64)
-    torch.testing.assert_close(proc.rate(-torch.ones(6, dtype=F64)), proc.rate_min)
-    torch.testing.assert_close(proc.rate(torch.ones(6, dtype=F64)), proc.rate_max)
-    torch.testing.assert_close(proc.rate(torch.zeros(6, dtype=F64)),
-                               0.5 * (proc.rate_min + proc.rate_max))
+def test_action_maps_affinely_onto_the_feasible_interval() -> None:
+    proc = UncertaintyProcess(BOUNDS, dtype=F64, dt=DT)
+    # one env inside the box, one at the upper bound, one at the lower bound
+    d = torch.stack((torch.zeros(6, dtype=F64), proc.delta_max, proc.delta_min))
+    lo, hi = proc.interval(d)
+    for a, want in ((-1.0, lo), (1.0, hi), (0.0, 0.5 * (lo + hi))):
+        torch.testing.assert_close(proc.step(d, torch.full_like(d, a)), want)
+    torch.testing.assert_close(lo[0], proc.step_min)
+    torch.testing.assert_close(hi[1], proc.delta_max)  # at a bound the interval is one-sided
+    torch.testing.assert_close(lo[2], proc.delta_min)
+    # no dead zone: at the upper bound every action value still moves Delta_C differently
+    vals = proc.step(proc.delta_max.expand(5, 6), torch.linspace(-1, 1, 5, dtype=F64)
+                     .view(5, 1).expand(5, 6))
+    assert (vals.diff(dim=0) > 0).all()
 
 
-def test_none_mode_keeps_zero_and_bad_mode_raises() -> None:
-    proc = UncertaintyProcess(BOUNDS, "none", dtype=F64)
-    assert (proc.step(torch.ones(3, 6, dtype=F64), torch.ones(3, 6, dtype=F64)) == 0).all()
+def test_stochastic_mean_change_matches_the_analytic_value_inside_the_box() -> None:
+    proc = UncertaintyProcess(BOUNDS, "stochastic", dtype=F64, dt=DT)
+    g = torch.Generator().manual_seed(3)
+    n = 200_000
+    d = torch.zeros(n, 6, dtype=F64)  # far from the bounds: the interval is the full rate box
+    a = torch.rand(n, 6, generator=g, dtype=F64) * 2 - 1  # the stochastic mode's draw
+    change = proc.step(d, a) - d
+    mean = 0.5 * (proc.step_min + proc.step_max)
+    half = 0.5 * (proc.step_max - proc.step_min)
+    # uniform on [step_min, step_max]: mean the midpoint, mean absolute deviation half / 2
+    torch.testing.assert_close(change.mean(0), mean, atol=float(4 * half.max() / n ** 0.5),
+                               rtol=0)
+    torch.testing.assert_close((change - mean).abs().mean(0), 0.5 * half, rtol=0.01, atol=0)
+
+
+def test_initial_draw_fills_the_amplitude_box_and_none_mode() -> None:
+    proc = UncertaintyProcess(BOUNDS, dtype=F64, dt=DT)
+    torch.testing.assert_close(proc.initial(torch.zeros(1, 6, dtype=F64))[0], proc.delta_min)
+    torch.testing.assert_close(proc.initial(torch.ones(1, 6, dtype=F64))[0], proc.delta_max)
+    none = UncertaintyProcess(BOUNDS, "none", dtype=F64)
+    assert (none.step(torch.ones(3, 6, dtype=F64), torch.ones(3, 6, dtype=F64)) == 0).all()
+    assert (none.initial(torch.rand(3, 6, dtype=F64)) == 0).all()
     with pytest.raises(ValueError, match="uncertainty mode"):
         UncertaintyProcess(BOUNDS, "bogus")
+    with pytest.raises(ValueError, match="dt"):
+        UncertaintyProcess(BOUNDS, dt=0.0)
     assert set(MODES) == {"adversarial", "stochastic", "none"}
 
 
 @pytest.mark.parametrize("mode", ["adversarial", "stochastic"])
 def test_game_core_delta_c_respects_bounds_in_both_modes(mode: str) -> None:
-    """Through the game core: the stochastic draws and adversarial (extreme) actions."""
+    """Through the game core: Delta_C_0 from the seed, stochastic draws, extreme actions."""
     cfg = EnvConfig(uncertainty=mode, dtype="float64")
     core = GameCore(cfg)
     n = 16
     state = core.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
     proc = core.process
+    d0 = state["delta_c"]
+    assert (d0 >= proc.delta_min).all() and (d0 <= proc.delta_max).all()
+    assert (d0.std(0) > 0.2 * (proc.delta_max - proc.delta_min) / 2).all()  # really drawn
+    again = core.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
+    assert torch.equal(again["delta_c"], d0)  # a pure function of the seed
     ended = torch.zeros(n, dtype=torch.bool)
-    prev = state["delta_c"].clone()
+    prev = d0.clone()
     g = torch.Generator().manual_seed(1)
     for _ in range(150):
         adv = torch.sign(torch.randn(n, 6, generator=g, dtype=F64)) * 3.0
@@ -80,7 +134,13 @@ def test_game_core_delta_c_respects_bounds_in_both_modes(mode: str) -> None:
         d = out["delta_c"][live]
         assert (d >= proc.delta_min - 1e-12).all() and (d <= proc.delta_max + 1e-12).all()
         step = d - prev[live]
-        assert (step >= proc.rate_min - 1e-12).all() and (step <= proc.rate_max + 1e-12).all()
+        assert (step >= proc.step_min - 1e-12).all() and (step <= proc.step_max + 1e-12).all()
         ended |= out["terminated"] | out["truncated"]
         prev = out["delta_c"].clone()
     assert (~ended).any()
+
+
+def test_none_mode_starts_at_zero() -> None:
+    core = GameCore(EnvConfig(uncertainty="none"))
+    state = core.initial_state(torch.arange(4), torch.zeros(4, dtype=torch.long))
+    assert (state["delta_c"] == 0).all()

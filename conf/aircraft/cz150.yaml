@@ -71,5 +71,7 @@ actuators:            # Table VII; surfaces: rad = pi/180 * sum c_k pwm^k (pwm i
 uncertainty:          # appendix, from system identification; order X, Y, Z, L, M, N
   delta_min: [-0.0258, -0.0510, -0.0872, -0.0204, -0.0330, -0.0084]  # Delta_C^- (amplitude)
   delta_max: [0.0258, 0.0510, 0.0872, 0.0204, 0.0330, 0.0084]        # Delta_C^+
-  rate_min: [-0.0180, -0.0289, -0.0598, -0.0128, -0.0299, -0.0044]   # nu_C^- (per 0.04 s step)
+  rate_min: [-0.0180, -0.0289, -0.0598, -0.0128, -0.0299, -0.0044]   # nu_C^- (1/s: per-step change <= nu dt)
   rate_max: [0.0175, 0.0287, 0.0606, 0.0128, 0.0299, 0.0044]         # nu_C^+
+  rate_per: second      # 'step' applies nu per 0.04 s step (a much harsher game)
+  initial: uniform      # Delta_C_0 uniform in the amplitude box; 'zero' starts at 0

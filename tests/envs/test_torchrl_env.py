@@ -1,4 +1,4 @@
-"""Native batched TorchRL env and TorchRL's PettingZooWrapper around ``cz150_rarl_v0``."""
+"""Native batched TorchRL env and TorchRL's PettingZooWrapper around ``cz150_rarl_v1``."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import torch
 from torchrl.envs import PettingZooWrapper
 from torchrl.envs.utils import check_env_specs
 
+from cz150_marl.disturbances import DisturbanceConfig
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.envs.core import GameCore
 from cz150_marl.envs.pettingzoo_env import parallel_env
@@ -176,30 +177,37 @@ def test_fixed_adversary_drives_delta_c():
     def adversary(obs):
         assert obs.shape == (4, 19)
         k = len(calls)
-        a = torch.full((4, 6), 1.0 if k < 10 else -0.2)  # envs 2, 3: up, then down
+        a = torch.full((4, 6), 1.0 if k < 150 else -0.2)  # envs 2, 3: up, then down
         a[0] = 1.0  # env 0 pushes up all the time, env 1 down
         a[1] = -1.0
         calls.append(a)
         return a
 
-    env = make_torchrl_env(4, seed=3, opponents={"adversary": adversary}, **SHORT)
+    env = make_torchrl_env(4, seed=3, opponents={"adversary": adversary}, **SHORT,
+                           disturbances=DisturbanceConfig.quiet())
     assert env.groups == ("aircraft",)
     assert "adversary" not in env.observation_spec.keys()
-    process = UncertaintyProcess(env.core.params.uncertainty, "adversarial")
-    delta_c = torch.zeros(4, 6)
+    process = UncertaintyProcess(env.core.params.uncertainty, "adversarial", dt=env.core.cfg.dt)
     td = env.reset()
+    d0 = env._state["delta_c"].clone()
+    delta_c = d0.clone()
     td["aircraft", "action"] = torch.zeros(4, 1, 4)
-    for _ in range(20):
+    n = 0
+    for _ in range(160):
         nxt = env.step(td)["next"]
+        if nxt["done"].any():
+            break
+        n += 1
         delta_c = process.step(delta_c, calls[-1])
         assert torch.equal(nxt["aircraft", "info", "delta_c"][:, 0], delta_c)
         nxt["aircraft", "action"] = td["aircraft", "action"]
         td = nxt
-    assert len(calls) == 20
-    ub = env.core.params.uncertainty
-    assert torch.equal(delta_c[0], torch.tensor(ub.delta_max))  # pinned at the box
-    assert torch.equal(delta_c[1], torch.tensor(ub.delta_min))
-    assert (delta_c[2] < torch.tensor(ub.delta_max)).all()  # on its way down
+    assert n >= 10
+    # env 0 pushed up, env 1 down at the full per-step rate, until the amplitude box stops them
+    torch.testing.assert_close(delta_c[0], torch.minimum(d0[0] + n * process.step_max,
+                                                         process.delta_max))
+    torch.testing.assert_close(delta_c[1], torch.maximum(d0[1] + n * process.step_min,
+                                                         process.delta_min))
 
 
 def test_fixed_adversary_with_context():
