@@ -1,6 +1,6 @@
 """Environment throughput: env-steps per second with random actions, adapters vs the bare core.
 
-Rows: the PettingZoo env ``cz150_rarl_v0`` alone (numpy in/out, one env) and the bare eager
+Rows: the PettingZoo env ``cz150_rarl_v1`` alone (numpy in/out, one env) and the bare eager
 ``GameCore.step`` at batch 1 that it wraps; TorchRL's ``PettingZooWrapper`` around it (one
 group per agent, the default for these agent names); the native batched TorchRL env at 8 and
 1024 envs (env-steps = num_envs x steps; finished sub-envs are reset by

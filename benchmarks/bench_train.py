@@ -7,7 +7,7 @@ the last iteration is reported (the first one includes ``torch.compile`` warm-up
 collection and update.
 
 When stable-baselines3 is installed (``pip install -e ".[bench]"``), SB3's PPO does the same work
-on the same physics: the aircraft side of ``cz150_rarl_v0`` as a single-agent Gymnasium env
+on the same physics: the aircraft side of ``cz150_rarl_v1`` as a single-agent Gymnasium env
 (:class:`cz150_marl.envs.gym_env.AircraftGymEnv`, its batch-of-one core step compiled like ours
 unless ``--sb3-eager``) with a frozen adversary MLP (64-64 tanh, the
 same size as ours, so both stacks pay for the opponent's inference), 8 envs in a DummyVecEnv,

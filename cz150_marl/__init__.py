@@ -30,7 +30,7 @@ __all__ = [
 
 
 def parallel_env(**options):
-    """PettingZoo ParallelEnv ``cz150_rarl_v0`` (see :mod:`cz150_marl.envs.pettingzoo_env`)."""
+    """PettingZoo ParallelEnv ``cz150_rarl_v1`` (see :mod:`cz150_marl.envs.pettingzoo_env`)."""
     from cz150_marl.envs.pettingzoo_env import parallel_env as _make
 
     return _make(**options)

@@ -52,6 +52,8 @@ class DisturbanceConfig:
         turbulence_height: nominal height [m]. turbulence_airspeed: nominal airspeed [m/s].
         sensor_noise: enable sensor noise. sensor_std: 13 standard deviations in SENSOR_NAMES
             order (rad/s, m/s, rad, m, m/s^2).
+        gps_velocity_std: standard deviations of the GPS ground-velocity noise, north, east,
+            down [m/s] (only observed with ``env.observation="ground_velocity"``).
         max_delay: maximum input delay [steps]; each episode draws 0..max_delay uniformly.
     """
 
@@ -66,9 +68,12 @@ class DisturbanceConfig:
     sensor_std: tuple[float, ...] = field(
         default=(0.01, 0.01, 0.01, 2.0, 0.01, 0.01, 0.1, 0.03, 0.03, 0.01, 0.03, 0.03, 0.03)
     )
+    gps_velocity_std: tuple[float, float, float] = (0.1, 0.1, 0.2)
     max_delay: int = 1
 
     def __post_init__(self) -> None:
+        if len(self.gps_velocity_std) != 3 or any(s < 0 for s in self.gps_velocity_std):
+            raise ValueError("disturbances.gps_velocity_std needs 3 non-negative values")
         lo, hi = self.wind_speed
         if not 0 <= lo <= hi:
             raise ValueError(f"disturbances.wind_speed must satisfy 0 <= min <= max, got {lo, hi}")

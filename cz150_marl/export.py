@@ -10,11 +10,13 @@ writes ``policy.onnx`` and ``policy.json`` (the sidecar). The model, for a batch
 =====================  ==========  ==========================================================
 name                   shape       meaning
 =====================  ==========  ==========================================================
-observation (input)    (N, 27)     *physical* aircraft observation, channels in the order of
-                                   ``AIRCRAFT_OBS_NAMES`` (SPEC 7): tracking error y_meas -
-                                   y_ref (13) [rad/s, m/s, rad, m (path frame), m/s^2],
-                                   delta_cmd_ref (4), delta_cmd_{k-1} (4) [rad, rad, rad,
-                                   rev/s], control margin (4) [-], kappa [1/m], gamma [rad]
+observation (input)    (N, 27|30)  *physical* aircraft observation, channels in the order of
+                                   ``aircraft_obs_names(env.observation)``: tracking error
+                                   y_meas - y_ref (13) [rad/s, m/s, rad, m (path frame),
+                                   m/s^2], delta_cmd_ref (4), delta_cmd_{k-1} (4) [rad, rad,
+                                   rad, rev/s], control margin (4) [-], kappa [1/m], gamma
+                                   [rad]; with ``ground_velocity`` (the default) also the
+                                   GPS ground-velocity error in the path frame (3) [m/s]
 action                 (N, 4)      the policy mean in normalised units (unclipped), float32
 delta_cmd_offset       (N, 4)      float64: delta_cmd - delta_cmd_ref [rad, rad, rad,
                                    rev/s], exactly what the simulator applies:
@@ -65,15 +67,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from cz150_marl.envs.core import (
-    AIRCRAFT_OBS_NAMES,
+from cz150_marl.envs.channels import (
     GAMMA_SCALE,
     KAPPA_SCALE,
     TRACKING_NAMES,
-    TRACKING_SCALE,
     TRACKING_UNITS,
-    GameCore,
+    aircraft_obs_names,
 )
+from cz150_marl.envs.core import GameCore
+from cz150_marl.physics import state as S
 from cz150_marl.physics.actuators import command_limits, command_to_pwm
 from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.config import RunConfig, run_config_from_dict
@@ -283,7 +285,7 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
                     path = base / path
                     break
     blob = load_file(path)  # ValueError naming the file if missing / corrupt
-    od, ad = 27, 4
+    od, ad = len(aircraft_obs_names(cfg.env.observation)), S.COMMAND_DIM
     hidden = tuple(cfg.ppo.hidden)
     adversary = None
     if "actor" in blob:  # training checkpoint (Trainer.state_dict)
@@ -321,9 +323,9 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
 
 # ---------------------------------------------------------------------- the exported module
 def observation_normaliser(core: GameCore) -> tuple[torch.Tensor, torch.Tensor]:
-    """Offset and scale (27,) each: obs = clip(nan->0((raw - offset) / scale), -1, 1).
+    """Offset and scale (obs_dim,) each: obs = clip(nan->0((raw - offset) / scale), -1, 1).
 
-    Exactly :meth:`GameCore.observe`: tracking errors / ``TRACKING_SCALE``; commands
+    Exactly :meth:`GameCore.observe`: tracking errors / ``env.tracking_scale``; commands
     (delta_cmd_ref and delta_cmd_{k-1}) centred on the middle of the limit box and divided by its
     half-width; the control margin as is; kappa / 0.02 [1/m]; gamma / 0.21 [rad].
     """
@@ -331,14 +333,17 @@ def observation_normaliser(core: GameCore) -> tuple[torch.Tensor, torch.Tensor]:
     mid, half = core.cmd_mid.to(f), core.cmd_half.to(f)
     zeros = torch.zeros
     offset = torch.cat((zeros(13), mid, mid, zeros(4), zeros(2)))
-    scale = torch.cat((torch.tensor(TRACKING_SCALE, dtype=f), half, half, torch.ones(4),
+    scale = torch.cat((core.track_scale.to(f), half, half, torch.ones(4),
                        torch.tensor([KAPPA_SCALE, GAMMA_SCALE], dtype=f)))
+    if core.observe_ground_velocity:
+        offset = torch.cat((offset, zeros(3)))
+        scale = torch.cat((scale, core.ground_velocity_scale.to(f)))
     return offset.to(f), scale.to(f)
 
 
 def raw_observation(core: GameCore, state: dict[str, torch.Tensor],
                     obs: dict[str, torch.Tensor]) -> torch.Tensor:
-    """The physical observation (B, 27) the exported model takes, from a core state.
+    """The physical observation (B, obs_dim) the exported model takes, from a core state.
 
     Args:
         core: the game.
@@ -347,12 +352,15 @@ def raw_observation(core: GameCore, state: dict[str, torch.Tensor],
 
     """
     cmd_ref, cmd_prev = obs["cmd_ref"], state["cmd_prev"]
-    return torch.cat((obs["tracking_error"], cmd_ref, cmd_prev, core.margin(cmd_prev, cmd_ref),
-                      obs["kappa"].unsqueeze(-1), obs["gamma"].unsqueeze(-1)), dim=-1)
+    parts = [obs["tracking_error"], cmd_ref, cmd_prev, core.margin(cmd_prev, cmd_ref),
+             obs["kappa"].unsqueeze(-1), obs["gamma"].unsqueeze(-1)]
+    if core.observe_ground_velocity:
+        parts.append(obs["ground_velocity_error"])
+    return torch.cat(parts, dim=-1)
 
 
 class FlightPolicy(nn.Module):
-    """Physical observation (N, 27) -> (action, delta_cmd_offset, delta_cmd[, pwm]).
+    """Physical observation (N, obs_dim) -> (action, delta_cmd_offset, delta_cmd[, pwm]).
 
     See the module docstring for the inputs and outputs. The observation and the network run
     in float32 (as trained); the mapping onto commands and PWM runs in float64 and those
@@ -414,7 +422,7 @@ class FlightPolicy(nn.Module):
         return torch.cat((x, thr), dim=-1)
 
     def normalise(self, raw: torch.Tensor) -> torch.Tensor:
-        """(N, 27) physical -> (N, 27) normalised observation, as the environment builds it."""
+        """(N, obs_dim) physical -> (N, obs_dim) normalised observation, as the env builds it."""
         psi = torch.remainder(raw[:, 6:7] + math.pi, 2.0 * math.pi) - math.pi
         raw = torch.cat((raw[:, :6], psi, raw[:, 7:]), dim=-1)
         obs = (raw - self.obs_offset) / self.obs_scale
@@ -459,8 +467,8 @@ def collect_observations(run: RunPolicy, n: int = 4096, n_envs: int = 32, seed: 
     falls back to ``stochastic``); finished episodes restart with the next episode counter.
 
     Returns:
-        raw (n, 27) physical observations, the environment's normalised ones (n, 27), and the
-        uncertainty mode used.
+        raw (n, obs_dim) physical observations, the environment's normalised ones
+        (n, obs_dim), and the uncertainty mode used.
 
     """
     mode = run.cfg.env.uncertainty
@@ -532,7 +540,7 @@ def fly_episodes(core: GameCore, controllers: dict[str, Controller], seed: int =
 
     Args:
         core: the game (its uncertainty mode decides what Delta_C does).
-        controllers: name -> ``act(raw_obs (B, 27), env_obs (B, 27)) -> action (B, 4)``.
+        controllers: name -> ``act(raw_obs (B, obs_dim), env_obs (B, obs_dim)) -> action (B, 4)``.
         seed: trial seed.
         pattern: optional pattern index (default: drawn from the seed).
         max_steps: optional cap on the number of steps.
@@ -626,7 +634,7 @@ def _pwm_norm(params: Any) -> np.ndarray:
 def parity_check(onnx_path: str | Path, module: FlightPolicy, net: GaussianPolicyNet,
                  raw: torch.Tensor, env_obs: torch.Tensor, tol: float = 1e-5
                  ) -> dict[str, float]:
-    """Compare ONNX Runtime with PyTorch on ``raw`` (n, 27); raise :class:`ParityError` if off.
+    """Compare ONNX Runtime with PyTorch on ``raw`` (n, obs_dim); raise :class:`ParityError` if off.
 
     Checks (maximum absolute differences, each against ``tol``):
 
@@ -725,10 +733,15 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
             + [f"control margin {c}: min((max - cmd_prev)/(max - ref), (cmd_prev - min)/(ref - "
                f"min)) clipped to [0, 1]" for c in _CH]
             + ["path curvature kappa_k of the current segment", "flight-path angle gamma_k"])
+    if core.observe_ground_velocity:
+        units += ["m/s"] * 3
+        desc += ["GPS ground velocity minus V_r * path tangent, along the reference course",
+                 "the same, cross-track (positive right): the cross-track drift rate",
+                 "the same, down"]
     channels = [
         {"index": i, "name": n, "unit": u, "offset": float(o), "scale": float(s),
          "description": d}
-        for i, (n, u, o, s, d) in enumerate(zip(AIRCRAFT_OBS_NAMES, units, offset.tolist(),
+        for i, (n, u, o, s, d) in enumerate(zip(core.aircraft_obs_names, units, offset.tolist(),
                                                 scale.tolist(), desc, strict=True))
     ]
     p = cfg.aircraft.actuators
@@ -752,7 +765,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
                   "exporter": "torch.onnx.export(dynamo=True)",
                   "dtype": "input and action float32; delta_cmd_offset, delta_cmd, pwm float64",
                   "runtime": "onnxruntime InferenceSession(path).run(None, {'observation': "
-                             "x})  # x: float32 (N, 27)",
+                             "x})  # x: float32 (N, obs_dim)",
                   "batch": "dynamic (first dimension)"},
         "source": {"run_dir": str(run.run_dir.resolve()), "checkpoint": str(run.checkpoint),
                    "checkpoint_sha256": _file_sha256(run.checkpoint),

@@ -142,9 +142,9 @@ def test_export_parity_and_sidecar(exported, run_dir):
                 "normalise_vs_env/observation", "pwm_vs_bisection/pwm"):
         assert par[key] <= 1e-5, (key, par[key])
     names = [c["name"] for c in side["input"]["channels"]]
-    from cz150_marl.envs.core import AIRCRAFT_OBS_NAMES
+    from cz150_marl.envs.channels import aircraft_obs_names
 
-    assert names == list(AIRCRAFT_OBS_NAMES)
+    assert names == list(aircraft_obs_names("ground_velocity"))
     assert [o["name"] for o in side["outputs"]] == ["action", "delta_cmd_offset", "delta_cmd",
                                                    "pwm"]
     assert side["dt"] == 0.04 and len(side["trim_table"]["trims"]) == 21

@@ -8,6 +8,11 @@ action_half_range: [0.4, 0.4, 0.4, 60.0]  # rad, rad, rad, rev/s per unit aircra
 path_ds: 0.5              # m, spacing of the path table
 window_back: 3.0          # m, virtual vehicle may move back at most this far
 window_ahead: 15.0        # m, search window ahead of the previous arc length
+observation: ground_velocity  # aircraft observation: paper (27) | ground_velocity (27 + GPS 3)
+# observation scales (x / scale, clipped to [-1, 1]): p q r (rad/s), V_r (m/s), phi theta psi
+# (rad), along cross down (m, path frame), f_b (m/s^2); then the ground velocity (m/s)
+tracking_scale: [1.0, 1.0, 1.0, 10.0, 0.5, 0.5, 3.141592653589793, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
+ground_velocity_scale: [5.0, 5.0, 5.0]
 dtype: float32            # simulation dtype
 disturbances:
   wind: true              # steady wind per episode
@@ -20,6 +25,7 @@ disturbances:
   sensor_noise: true      # Gaussian noise on what the controllers observe
   # std of p q r (rad/s), V_r (m/s), phi theta psi (rad), x y z (m), f_b (m/s^2)
   sensor_std: [0.01, 0.01, 0.01, 2.0, 0.01, 0.01, 0.1, 0.03, 0.03, 0.01, 0.03, 0.03, 0.03]
+  gps_velocity_std: [0.1, 0.1, 0.2]  # m/s, GPS ground-velocity noise, N E D
   max_delay: 1            # steps, input delay drawn uniformly from 0..max_delay
 reward:                   # paper III-D
   k1_rates: 0.1

@@ -1,7 +1,7 @@
 """The aircraft-vs-adversary game and its adapters.
 
 :mod:`.config` (typed settings) -> :mod:`.core` (batched pure game: reset / observe / step)
--> :mod:`.pettingzoo_env` (PettingZoo ParallelEnv ``cz150_rarl_v0``, one env) and
+-> :mod:`.pettingzoo_env` (PettingZoo ParallelEnv ``cz150_rarl_v1``, one env) and
 :mod:`.torchrl_env` (native batched TorchRL env); :mod:`.gym_env` (single-agent Gymnasium
 view, adversary fixed). :mod:`.render` draws flights (matplotlib,
 imported only when rendering).

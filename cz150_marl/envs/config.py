@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cz150_marl.disturbances import DisturbanceConfig
+from cz150_marl.envs.channels import GROUND_VELOCITY_SCALE, TRACKING_SCALE
 from cz150_marl.paths import GAMMA_REF, K_REF
 from cz150_marl.uncertainty import MODES
 
@@ -81,6 +82,13 @@ class EnvConfig:
             a * half_range per channel [rad, rad, rad, rev/s].
         path_ds, window_back, window_ahead: path table spacing and virtual-vehicle search
             window [m] (SPEC 4).
+        tracking_scale: the 13 scales the tracking errors are divided by before clipping to
+            [-1, 1] (rates rad/s, airspeed m/s, attitude rad, path-frame position m, specific
+            force m/s^2; the paper does not print its scales).
+        ground_velocity_scale: the 3 scales of the ground-velocity channels [m/s].
+        observation: the aircraft's observation layout: "ground_velocity" (default; the
+            paper's 27 channels plus the GPS ground-velocity error in the path frame, see
+            docs/learning.md for why) or "paper" (the paper's 27 channels).
         disturbances, reward, termination, initial_offset: nested configs.
         dtype: "float32" or "float64" for the simulation tensors.
     """
@@ -94,6 +102,9 @@ class EnvConfig:
     path_ds: float = 0.5
     window_back: float = 3.0
     window_ahead: float = 15.0
+    observation: str = "ground_velocity"
+    tracking_scale: tuple[float, ...] = TRACKING_SCALE
+    ground_velocity_scale: tuple[float, float, float] = GROUND_VELOCITY_SCALE
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
@@ -111,6 +122,14 @@ class EnvConfig:
             raise ValueError("env.kappas must be non-empty and non-zero, env.gammas non-empty")
         if len(self.action_half_range) != 4 or any(h <= 0 for h in self.action_half_range):
             raise ValueError("env.action_half_range needs 4 positive values")
+        if self.observation not in ("paper", "ground_velocity"):
+            raise ValueError(f"env.observation must be 'paper' or 'ground_velocity', "
+                             f"got {self.observation!r}")
+        if len(self.tracking_scale) != 13 or not all(s > 0 for s in self.tracking_scale):
+            raise ValueError("env.tracking_scale needs 13 positive values")
+        if len(self.ground_velocity_scale) != 3 or not all(s > 0
+                                                           for s in self.ground_velocity_scale):
+            raise ValueError("env.ground_velocity_scale needs 3 positive values")
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"env.dtype must be 'float32' or 'float64', got {self.dtype!r}")
 

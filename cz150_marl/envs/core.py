@@ -22,7 +22,8 @@ seed, episode   (B,)         env seed and episode counter (for the next reset)
 
 Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
 (a_k clipped to [-1, 1] first unless ``clip_action=False``, the UIC's SPEC-1-only limit) is
-queued, the delayed command is applied; Delta_C_k = clip(Delta_C_{k-1} + rate(b_k)); the state
+queued, the delayed command is applied; Delta_C_k = the action b_k mapped onto the feasible
+interval after Delta_C_{k-1} (:mod:`cz150_marl.uncertainty`; Delta_C_0 is drawn at reset); the state
 is integrated by RK4 with wind + gust_k + Delta_C_k held; the Dryden filter advances; the virtual
 vehicle moves to s_{k+1}; reward r_k uses the true errors at k+1 and delta_cmd_k.
 """
@@ -37,10 +38,24 @@ import torch
 from cz150_marl import rng
 from cz150_marl.aircraft import AircraftParams
 from cz150_marl.disturbances import DrydenModel, sample_wind
+from cz150_marl.envs.channels import (
+    ADVERSARY_OBS_NAMES,
+    AIRCRAFT_OBS_NAMES,
+    GAMMA_SCALE,
+    GROUND_VELOCITY_NAMES,
+    GROUND_VELOCITY_SCALE,
+    KAPPA_SCALE,
+    OBSERVATIONS,
+    REWARD_TERMS,
+    TRACKING_NAMES,
+    TRACKING_SCALE,
+    aircraft_obs_names,
+)
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.paths import PathBank, default_patterns
 from cz150_marl.physics import command_limits, loads, rk4_step
 from cz150_marl.physics import state as S
+from cz150_marl.physics.airdata import body_to_ned
 from cz150_marl.uncertainty import UncertaintyProcess
 
 __all__ = [
@@ -48,33 +63,13 @@ __all__ = [
     "TRACKING_NAMES",
     "TRACKING_SCALE",
     "AIRCRAFT_OBS_NAMES",
+    "GROUND_VELOCITY_NAMES",
+    "GROUND_VELOCITY_SCALE",
+    "OBSERVATIONS",
+    "aircraft_obs_names",
     "ADVERSARY_OBS_NAMES",
     "REWARD_TERMS",
 ]
-
-#: Tracking error y_meas - y_ref (13): rates, airspeed, attitude, path-frame position, f_b.
-TRACKING_NAMES = (
-    "p", "q", "r", "V_r", "phi", "theta", "psi", "along", "cross", "down", "f_x", "f_y", "f_z",
-)
-#: Scale each tracking-error component is divided by before clipping to [-1, 1].
-TRACKING_SCALE = (1.0, 1.0, 1.0, 10.0, 0.5, 0.5, math.pi, 50.0, 50.0, 50.0, 10.0, 10.0, 10.0)
-TRACKING_UNITS = ("rad/s",) * 3 + ("m/s",) + ("rad",) * 3 + ("m",) * 3 + ("m/s^2",) * 3
-_CH = ("dE", "dA", "dR", "dT")
-AIRCRAFT_OBS_NAMES = (
-    tuple(f"err_{n}" for n in TRACKING_NAMES)
-    + tuple(f"{c}_cmd_ref" for c in _CH)
-    + tuple(f"{c}_cmd_prev" for c in _CH)
-    + tuple(f"margin_{c}" for c in _CH)
-    + ("kappa", "gamma")
-)
-ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + (
-    "dCX", "dCY", "dCZ", "dCL", "dCM", "dCN",
-)
-#: Named reward terms (summed into the aircraft reward; the adversary gets the negative).
-REWARD_TERMS = ("tracking_rates", "tracking_attitude", "tracking_position", "margin", "rate")
-KAPPA_SCALE = 0.02
-GAMMA_SCALE = 0.21
-
 
 def _wrap(angle: torch.Tensor) -> torch.Tensor:
     """Wrap to [-pi, pi)."""
@@ -109,14 +104,19 @@ class GameCore:
                                   cfg.dt)
         self._dry = self.dryden.tensors(dt, self.device)
         self.process = UncertaintyProcess(self.params.uncertainty, cfg.uncertainty, dt,
-                                          self.device)
+                                          self.device, dt=cfg.dt)
         self.cmd_min, self.cmd_max = command_limits(self.params, dt, self.device)
         self.cmd_mid = 0.5 * (self.cmd_min + self.cmd_max)
         self.cmd_half = 0.5 * (self.cmd_max - self.cmd_min)
         self.action_half = torch.tensor(cfg.action_half_range, dtype=dt, device=self.device)
         std = dcfg.sensor_std if dcfg.sensor_noise else (0.0,) * 13
         self.sensor_std = torch.tensor(std, dtype=dt, device=self.device)
-        self.track_scale = torch.tensor(TRACKING_SCALE, dtype=dt, device=self.device)
+        gstd = dcfg.gps_velocity_std if dcfg.sensor_noise else (0.0,) * 3
+        self.gps_velocity_std = torch.tensor(gstd, dtype=dt, device=self.device)
+        self.ground_velocity_scale = torch.tensor(cfg.ground_velocity_scale, dtype=dt,
+                                                  device=self.device)
+        self.observe_ground_velocity = cfg.observation == "ground_velocity"
+        self.track_scale = torch.tensor(cfg.tracking_scale, dtype=dt, device=self.device)
         rc = cfg.reward
         self.k1 = torch.tensor([rc.k1_rates] * 3 + [rc.k1_attitude] * 3 + [rc.k1_position] * 3,
                                dtype=dt, device=self.device)
@@ -127,8 +127,10 @@ class GameCore:
         self._max_pitch = math.radians(tc.max_pitch_deg)
         self.max_delay = dcfg.max_delay
         self.agents = cfg.agents
-        self.obs_dim = {"aircraft": 27, "adversary": 19}
-        self.act_dim = {"aircraft": 4, "adversary": 6}
+        self.aircraft_obs_names = aircraft_obs_names(cfg.observation)
+        self.obs_dim = {"aircraft": len(self.aircraft_obs_names),
+                        "adversary": len(ADVERSARY_OBS_NAMES)}
+        self.act_dim = {"aircraft": S.COMMAND_DIM, "adversary": S.DELTA_C_DIM}
         self.step = torch.compile(self._step, dynamic=False) if compile else self._step
         self._compiled = bool(compile)
         # one kernel for every batch size >= 2 (a single env is padded to two, see fresh());
@@ -191,7 +193,7 @@ class GameCore:
             "x": x,
             "turb": turb,
             "wind": wind,
-            "delta_c": torch.zeros(b, 6, dtype=dt, device=dev),
+            "delta_c": self.process.initial(ur[:, 32:38]),
             "cmd_prev": cmd,
             "cmd_queue": cmd.unsqueeze(1).repeat(1, self.max_delay + 1, 1),
             "delay": delay,
@@ -301,6 +303,24 @@ class GameCore:
         )
         return err, airspeed, ref
 
+    def ground_velocity_error(self, state: dict[str, torch.Tensor], ref, noisy: bool
+                              ) -> torch.Tensor:
+        """GPS ground velocity minus V_r * tangent, in the path frame (B, 3) [m/s].
+
+        The inertial velocity (body axes in the state) is rotated into NED; the reference
+        moves along the path's unit tangent at the trim airspeed V_r. Components: along the
+        reference course, cross-track to its right, down (``GROUND_VELOCITY_NAMES``). With
+        ``noisy`` the GPS velocity noise (``disturbances.gps_velocity_std``, NED) is added.
+        """
+        x = state["x"]
+        v = body_to_ned(x[:, S.EULER], x[:, S.VEL]) - self.cfg.airspeed * ref.tangent
+        if noisy:
+            v = v + self.gps_velocity_std * rng.normal(state["key"], state["t"], rng.CH_GPS, 3,
+                                                       self.dtype)
+        c, s = torch.cos(ref.course), torch.sin(ref.course)
+        return torch.stack((c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]),
+                           dim=-1)
+
     def margin(self, cmd: torch.Tensor, cmd_ref: torch.Tensor) -> torch.Tensor:
         """Control margin m (B, 4) in [0, 1]: 1 at cmd = cmd_ref, 0 at a limit (paper III-C)."""
         up = ((self.cmd_max - cmd) / (self.cmd_max - cmd_ref)).clamp(min=0.0)
@@ -311,25 +331,31 @@ class GameCore:
         """Normalised observations of both agents and the true path error.
 
         Returns:
-            dict with ``aircraft`` (B, 27) and ``adversary`` (B, 19) observations in [-1, 1]
-            (layouts ``AIRCRAFT_OBS_NAMES`` / ``ADVERSARY_OBS_NAMES``), ``path_error`` (B,)
-            [m] (true), ``airspeed`` (B,) [m/s] (true).
+            dict with ``aircraft`` (B, 27, or 30 with ``env.observation="ground_velocity"``)
+            and ``adversary`` (B, 19) observations in [-1, 1] (layouts
+            ``self.aircraft_obs_names`` / ``ADVERSARY_OBS_NAMES``), ``path_error`` (B,) [m]
+            (true), the raw ``tracking_error`` (B, 13), ``cmd_ref`` (B, 4), ``kappa`` and
+            ``gamma`` (B,), and with the ground velocity its raw ``ground_velocity_error``
+            (B, 3) [m/s].
         """
         err, _, ref = self._errors(state, noisy=True)
         e = (err / self.track_scale).clamp(-1.0, 1.0)
         cmd_prev = state["cmd_prev"]
         margin = self.margin(cmd_prev, ref.delta_cmd)
-        obs_air = torch.cat(
-            (
-                e,
-                (ref.delta_cmd - self.cmd_mid) / self.cmd_half,
-                (cmd_prev - self.cmd_mid) / self.cmd_half,
-                margin,
-                (ref.kappa / KAPPA_SCALE).unsqueeze(-1),
-                (ref.gamma / GAMMA_SCALE).unsqueeze(-1),
-            ),
-            dim=-1,
-        )
+        parts = [
+            e,
+            (ref.delta_cmd - self.cmd_mid) / self.cmd_half,
+            (cmd_prev - self.cmd_mid) / self.cmd_half,
+            margin,
+            (ref.kappa / KAPPA_SCALE).unsqueeze(-1),
+            (ref.gamma / GAMMA_SCALE).unsqueeze(-1),
+        ]
+        extra = {}
+        if self.observe_ground_velocity:
+            gv = self.ground_velocity_error(state, ref, noisy=True)
+            parts.append((gv / self.ground_velocity_scale).clamp(-1.0, 1.0))
+            extra["ground_velocity_error"] = gv
+        obs_air = torch.cat(parts, dim=-1)
         obs_adv = torch.cat((e, self.process.normalise(state["delta_c"])), dim=-1)
         true_pos_err = state["x"][:, S.POS] - ref.position
         return {
@@ -340,6 +366,7 @@ class GameCore:
             "cmd_ref": ref.delta_cmd,
             "kappa": ref.kappa,
             "gamma": ref.gamma,
+            **extra,
         }
 
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:
@@ -389,7 +416,8 @@ class GameCore:
         return bool(getattr(policy, "clip_action", True))
 
     def _step(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
-              adversary_action: torch.Tensor | None = None, clip_action: bool = True
+              adversary_action: torch.Tensor | None = None, clip_action: bool = True,
+              adversary_mask: torch.Tensor | None = None
               ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
         """Advance every env one step.
 
@@ -399,6 +427,9 @@ class GameCore:
             adversary_action: (B, 6) in [-1, 1] (clipped); used in ``adversarial`` mode only.
             clip_action: clip the aircraft action to [-1, 1] (default); False leaves only the
                 SPEC 1 command limits (see :meth:`command`). Compiled, each value is one graph.
+            adversary_mask: ``adversarial`` mode only, (B,) bool: envs where it is False draw
+                Delta_C's action as the ``stochastic`` mode does instead of taking the
+                adversary's (``train.adversary_share``); None: the adversary acts everywhere.
 
         Returns:
             (state at k+1, out) with ``out``: ``aircraft`` / ``adversary`` observations,
@@ -414,7 +445,13 @@ class GameCore:
         applied = queue.gather(1, state["delay"].view(-1, 1, 1).expand(-1, 1, 4)).squeeze(1)
         mode = self.cfg.uncertainty
         if mode == "adversarial":
+            if adversary_action is None:
+                raise ValueError("uncertainty='adversarial' needs an adversary action (B, 6)")
             b_act = adversary_action
+            if adversary_mask is not None:
+                draw = 2.0 * rng.uniform(state["key"], state["t"], rng.CH_STOCHASTIC, 6,
+                                         self.dtype) - 1.0
+                b_act = torch.where(adversary_mask.unsqueeze(-1), b_act, draw)
         elif mode == "stochastic":
             b_act = 2.0 * rng.uniform(state["key"], state["t"], rng.CH_STOCHASTIC, 6,
                                       self.dtype) - 1.0

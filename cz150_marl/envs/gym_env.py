@@ -1,4 +1,4 @@
-"""Single-agent Gymnasium view of ``cz150_rarl_v0``: the aircraft flies, the adversary is fixed.
+"""Single-agent Gymnasium view of ``cz150_rarl_v1``: the aircraft flies, the adversary is fixed.
 
 For single-agent libraries (e.g. stable-baselines3, used by ``benchmarks/bench_train.py``): the
 adversary slot of the PettingZoo env is filled by a fixed policy mapping its (19,) observation to

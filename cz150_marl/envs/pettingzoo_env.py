@@ -1,4 +1,4 @@
-"""PettingZoo ParallelEnv ``cz150_rarl_v0``: a thin numpy adapter over a one-env GameCore.
+"""PettingZoo ParallelEnv ``cz150_rarl_v1``: a thin numpy adapter over a one-env GameCore.
 
 The simulation lives in :mod:`cz150_marl.envs.core` (batched, pure); this module only turns
 dicts of numpy actions into a batch of one, calls :meth:`GameCore.step`, and turns the outputs
@@ -20,22 +20,22 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from cz150_marl.aircraft import AircraftParams
-from cz150_marl.envs.config import EnvConfig, env_config_from_dict
-from cz150_marl.envs.core import (
+from cz150_marl.envs.channels import (
     ADVERSARY_OBS_NAMES,
-    AIRCRAFT_OBS_NAMES,
     GAMMA_SCALE,
+    GROUND_VELOCITY_NAMES,
     KAPPA_SCALE,
     TRACKING_NAMES,
-    TRACKING_SCALE,
     TRACKING_UNITS,
-    GameCore,
+    aircraft_obs_names,
 )
+from cz150_marl.envs.config import EnvConfig, env_config_from_dict
+from cz150_marl.envs.core import GameCore
 from cz150_marl.envs.torchrl_env import INFO_KEYS
 
 __all__ = ["Cz150ParallelEnv", "parallel_env", "space_tables", "ENV_NAME"]
 
-ENV_NAME = "cz150_rarl_v0"
+ENV_NAME = "cz150_rarl_v1"
 _RESET_OPTIONS = ("pattern", "wind", "delay")
 
 
@@ -57,7 +57,7 @@ class Cz150ParallelEnv(ParallelEnv):
     Agents
     ------
     ``uncertainty="adversarial"``: ``["aircraft", "adversary"]``. ``"stochastic"`` (Delta_C
-    driven by i.i.d. uniform rate actions) and ``"none"`` (Delta_C = 0): ``["aircraft"]``.
+    uniform on its feasible interval each step) and ``"none"`` (Delta_C = 0): ``["aircraft"]``.
 
     Action Space
     ------------
@@ -74,65 +74,77 @@ class Cz150ParallelEnv(ParallelEnv):
     3      dT_cmd  motor speed command offset from trim  rev/s  60          [48.5, 157.8]
     =====  ======  ====================================  =====  ==========  =================
 
-    ``adversary``: ``Box(-1, 1, (6,), float32)``. Component j maps affinely onto the rate box:
-    rate_j = nu_minus_j + (a_j + 1) / 2 (nu_plus_j - nu_minus_j), and
-    Delta_C_k = clip(Delta_C_{k-1} + rate_k, Delta_minus, Delta_plus), Delta_C_0 = 0.
+    ``adversary``: ``Box(-1, 1, (6,), float32)``. Component j places Delta_C_j in its feasible
+    interval: lo_k = max(Delta_C_k-1 + nu_minus dt, Delta_minus), hi_k = min(Delta_C_k-1 +
+    nu_plus dt, Delta_plus), Delta_C_k = lo_k + (a_j + 1) / 2 (hi_k - lo_k), so both the
+    amplitude box and the per-step rate box (nu in 1/s times dt) always hold (the columns
+    give the change of one step at a = -1 / +1 away from the amplitude bounds). Delta_C_0 is
+    drawn uniform in the amplitude box from the episode's seed (docs/modelling.md,
+    "Coefficient process").
 
-    =====  ========  ==========================  ====  =======  ======
-    index  name      meaning                     unit  a = -1   a = +1
-    =====  ========  ==========================  ====  =======  ======
-    0      rate_dCX  rate of Delta_C_X per step  -     -0.018   0.0175
-    1      rate_dCY  rate of Delta_C_Y per step  -     -0.0289  0.0287
-    2      rate_dCZ  rate of Delta_C_Z per step  -     -0.0598  0.0606
-    3      rate_dCL  rate of Delta_C_L per step  -     -0.0128  0.0128
-    4      rate_dCM  rate of Delta_C_M per step  -     -0.0299  0.0299
-    5      rate_dCN  rate of Delta_C_N per step  -     -0.0044  0.0044
-    =====  ========  ==========================  ====  =======  ======
+    =====  =======  ==================================  ====  =============  =============
+    index  name     meaning                             unit  a = -1 (lo_k)  a = +1 (hi_k)
+    =====  =======  ==================================  ====  =============  =============
+    0      pos_dCX  Delta_C_X in its feasible interval  -     -0.00072       0.0007
+    1      pos_dCY  Delta_C_Y in its feasible interval  -     -0.001156      0.001148
+    2      pos_dCZ  Delta_C_Z in its feasible interval  -     -0.002392      0.002424
+    3      pos_dCL  Delta_C_L in its feasible interval  -     -0.000512      0.000512
+    4      pos_dCM  Delta_C_M in its feasible interval  -     -0.001196      0.001196
+    5      pos_dCN  Delta_C_N in its feasible interval  -     -0.000176      0.000176
+    =====  =======  ==================================  ====  =============  =============
 
     Actions outside [-1, 1] are clipped; a wrong shape, a non-finite entry or a missing agent
     raises ``ValueError`` naming the agent.
 
     Observation Space
     -----------------
-    ``Box(-1, 1, (27,), float32)`` for ``aircraft`` and ``Box(-1, 1, (19,), float32)`` for
-    ``adversary``; every entry is clip((x - offset) / scale, -1, 1). The tracking errors are
+    ``Box(-1, 1, (30,), float32)`` for ``aircraft`` (``observation="ground_velocity"``, the
+    default; ``observation="paper"`` gives the paper's first 27 channels only) and
+    ``Box(-1, 1, (19,), float32)`` for ``adversary``; every entry is
+    clip((x - offset) / scale, -1, 1). The tracking errors are
     measured (with sensor noise) minus reference at the virtual vehicle; the position error is
     expressed in the path frame (along-track, cross-track to the right, down), the heading
     error is wrapped to [-pi, pi). Command entries are normalised by the centre and
     half-width of the command box [delta_min, delta_max]; the control margin m (paper III-C)
-    is 1 at the trim command and 0 at a limit.
+    is 1 at the trim command and 0 at a limit. Channels 27-29 are the GPS ground velocity
+    (noise std ``disturbances.gps_velocity_std``, 0.1 / 0.1 / 0.2 m/s N E D) minus V_r times
+    the reference's unit tangent, in the path frame: without them a memoryless policy cannot
+    tell a crab into the wind from a drift off the path (docs/learning.md).
 
-    =====  ===========  ==========================================  =====  =========  ======
-    index  name         meaning                                     unit   offset     scale
-    =====  ===========  ==========================================  =====  =========  ======
-    0      err_p        roll rate error                             rad/s  0          1
-    1      err_q        pitch rate error                            rad/s  0          1
-    2      err_r        yaw rate error                              rad/s  0          1
-    3      err_V_r      airspeed error                              m/s    0          10
-    4      err_phi      roll angle error                            rad    0          0.5
-    5      err_theta    pitch angle error                           rad    0          0.5
-    6      err_psi      heading error (wrapped)                     rad    0          3.142
-    7      err_along    along-track position error                  m      0          50
-    8      err_cross    cross-track position error (right +)        m      0          50
-    9      err_down     vertical position error (down +)            m      0          50
-    10     err_f_x      specific force error, body x                m/s^2  0          10
-    11     err_f_y      specific force error, body y                m/s^2  0          10
-    12     err_f_z      specific force error, body z                m/s^2  0          10
-    13     dE_cmd_ref   elevator trim command delta_cmd_ref         rad    -0.04212   0.4113
-    14     dA_cmd_ref   aileron trim command delta_cmd_ref          rad    -0.004438  0.4801
-    15     dR_cmd_ref   rudder trim command delta_cmd_ref           rad    -0.001009  0.4792
-    16     dT_cmd_ref   motor speed trim command delta_cmd_ref      rev/s  103.2      54.67
-    17     dE_cmd_prev  elevator previous command delta_cmd_k-1     rad    -0.04212   0.4113
-    18     dA_cmd_prev  aileron previous command delta_cmd_k-1      rad    -0.004438  0.4801
-    19     dR_cmd_prev  rudder previous command delta_cmd_k-1       rad    -0.001009  0.4792
-    20     dT_cmd_prev  motor speed previous command delta_cmd_k-1  rev/s  103.2      54.67
-    21     margin_dE    elevator control margin m in [0, 1]         -      0          1
-    22     margin_dA    aileron control margin m in [0, 1]          -      0          1
-    23     margin_dR    rudder control margin m in [0, 1]           -      0          1
-    24     margin_dT    motor speed control margin m in [0, 1]      -      0          1
-    25     kappa        path curvature kappa_k at s_k               1/m    0          0.02
-    26     gamma        flight-path angle gamma_k at s_k            rad    0          0.21
-    =====  ===========  ==========================================  =====  =========  ======
+    =====  =============  ==============================================  =====  =========  ======
+    index  name           meaning                                         unit   offset     scale
+    =====  =============  ==============================================  =====  =========  ======
+    0      err_p          roll rate error                                 rad/s  0          1
+    1      err_q          pitch rate error                                rad/s  0          1
+    2      err_r          yaw rate error                                  rad/s  0          1
+    3      err_V_r        airspeed error                                  m/s    0          10
+    4      err_phi        roll angle error                                rad    0          0.5
+    5      err_theta      pitch angle error                               rad    0          0.5
+    6      err_psi        heading error (wrapped)                         rad    0          3.142
+    7      err_along      along-track position error                      m      0          50
+    8      err_cross      cross-track position error (right +)            m      0          50
+    9      err_down       vertical position error (down +)                m      0          50
+    10     err_f_x        specific force error, body x                    m/s^2  0          10
+    11     err_f_y        specific force error, body y                    m/s^2  0          10
+    12     err_f_z        specific force error, body z                    m/s^2  0          10
+    13     dE_cmd_ref     elevator trim command delta_cmd_ref             rad    -0.04212   0.4113
+    14     dA_cmd_ref     aileron trim command delta_cmd_ref              rad    -0.004438  0.4801
+    15     dR_cmd_ref     rudder trim command delta_cmd_ref               rad    -0.001009  0.4792
+    16     dT_cmd_ref     motor speed trim command delta_cmd_ref          rev/s  103.2      54.67
+    17     dE_cmd_prev    elevator previous command delta_cmd_k-1         rad    -0.04212   0.4113
+    18     dA_cmd_prev    aileron previous command delta_cmd_k-1          rad    -0.004438  0.4801
+    19     dR_cmd_prev    rudder previous command delta_cmd_k-1           rad    -0.001009  0.4792
+    20     dT_cmd_prev    motor speed previous command delta_cmd_k-1      rev/s  103.2      54.67
+    21     margin_dE      elevator control margin m in [0, 1]             -      0          1
+    22     margin_dA      aileron control margin m in [0, 1]              -      0          1
+    23     margin_dR      rudder control margin m in [0, 1]               -      0          1
+    24     margin_dT      motor speed control margin m in [0, 1]          -      0          1
+    25     kappa          path curvature kappa_k at s_k                   1/m    0          0.02
+    26     gamma          flight-path angle gamma_k at s_k                rad    0          0.21
+    27     err_vel_along  GPS ground velocity - V_r tangent, along-track  m/s    0          10
+    28     err_vel_cross  the same, cross-track (right +): drift rate     m/s    0          10
+    29     err_vel_down   the same, down                                  m/s    0          10
+    =====  =============  ==============================================  =====  =========  ======
 
     =====  =========  ====================================  =====  ======  ======
     index  name       meaning                               unit   offset  scale
@@ -177,15 +189,15 @@ class Cz150ParallelEnv(ParallelEnv):
 
     Starting State
     --------------
-    Pattern drawn uniformly from the K_ref x Gamma_ref grid (20 patterns), steady wind of
-    U[3, 7] m/s towards a U[0, 360) deg heading, stationary Dryden state, delay 0 or 1 step,
-    Delta_C = 0. The aircraft starts at the path start in the straight-and-level trim plus a
-    Gaussian offset (std 1 m position, 0.5 m/s velocity, 0.02 rad attitude, 0.02 rad/s rates;
-    ``initial_offset`` in the config). Every draw is a pure function of (seed, episode): the
-    first episode after ``reset(seed=s)`` is episode 0, each later ``reset()`` without a
-    seed starts the next one; ``reset(seed=s)`` again restarts at episode 0. A first
-    ``reset()`` without any seed draws the seed from OS entropy. ``reset`` options (for that
-    reset only): ``pattern`` (index or ``(kappa, gamma)``), ``wind`` ((3,) NED [m/s]),
+    Pattern drawn uniformly from the K_ref x Gamma_ref grid (20 patterns), steady wind of U[3,
+    7] m/s towards a U[0, 360) deg heading, stationary Dryden state, delay 0 or 1 step,
+    Delta_C_0 uniform in its amplitude box. The aircraft starts at the path start in the
+    straight-and-level trim plus a Gaussian offset (std 1 m position, 0.5 m/s velocity, 0.02 rad
+    attitude, 0.02 rad/s rates; ``initial_offset`` in the config). Every draw is a pure function
+    of (seed, episode): the first episode after ``reset(seed=s)`` is episode 0, each later
+    ``reset()`` without a seed starts the next one; ``reset(seed=s)`` again restarts at episode
+    0. A first ``reset()`` without any seed draws the seed from OS entropy. ``reset`` options
+    (for that reset only): ``pattern`` (index or ``(kappa, gamma)``), ``wind`` ((3,) NED [m/s]),
     ``delay`` (steps, 0..max_delay).
 
     Termination / Truncation
@@ -215,7 +227,9 @@ class Cz150ParallelEnv(ParallelEnv):
 
     Version History
     ---------------
-    * v0: initial version (SPEC sections 1-7).
+    * v0: initial version.
+    * v1: rate bounds per second, the adversary's action placed in the feasible interval,
+      Delta_C_0 drawn; the GPS ground-velocity observation channels (27-29).
     """  # noqa: D413, D416 (Farama section layout: "Arguments" is not a Google "Args:" block)
 
     metadata = {
@@ -442,7 +456,7 @@ class Cz150ParallelEnv(ParallelEnv):
 
 
 def parallel_env(**options: Any) -> Cz150ParallelEnv:
-    """Build ``cz150_rarl_v0``; ``options``: ``config`` or EnvConfig fields, plus ``aircraft``,
+    """Build ``cz150_rarl_v1``; ``options``: ``config`` or EnvConfig fields, plus ``aircraft``,
     ``render_mode`` and ``device`` (see :class:`Cz150ParallelEnv`).
 
     Example:
@@ -512,9 +526,10 @@ def space_tables(config: EnvConfig | None = None, aircraft: AircraftParams | Non
     air_act = [(str(i), f"{c}_cmd", f"{name} command offset from trim", unit,
                 g(cfg.action_half_range[i]), f"[{g(lo[i])}, {g(hi[i])}]")
                for i, (c, name, unit) in enumerate(_CHANNELS)]
-    adv_act = [(str(j), f"rate_dC{c}", f"rate of Delta_C_{c} per step", "-",
-                g(ub.rate_min[j]), g(ub.rate_max[j])) for j, c in enumerate(_DELTA_C)]
-    track = [(f"err_{n}", _TRACKING_MEANING[n], TRACKING_UNITS[i], "0", g(TRACKING_SCALE[i]))
+    dt = cfg.dt if ub.rate_per == "second" else 1.0
+    adv_act = [(str(j), f"pos_dC{c}", f"Delta_C_{c} in its feasible interval", "-",
+                g(dt * ub.rate_min[j]), g(dt * ub.rate_max[j])) for j, c in enumerate(_DELTA_C)]
+    track = [(f"err_{n}", _TRACKING_MEANING[n], TRACKING_UNITS[i], "0", g(cfg.tracking_scale[i]))
              for i, n in enumerate(TRACKING_NAMES)]
     cmd_ref = [(f"{c}_cmd_ref", f"{name} trim command delta_cmd_ref", unit, g(mid[i]),
                 g(half[i])) for i, (c, name, unit) in enumerate(_CHANNELS)]
@@ -524,19 +539,24 @@ def space_tables(config: EnvConfig | None = None, aircraft: AircraftParams | Non
               for c, name, _ in _CHANNELS]
     sched = [("kappa", "path curvature kappa_k at s_k", "1/m", "0", g(KAPPA_SCALE)),
              ("gamma", "flight-path angle gamma_k at s_k", "rad", "0", g(GAMMA_SCALE))]
-    air_obs = track + cmd_ref + cmd_prev + margin + sched
+    ground = [(f"err_{n}", m, "m/s", "0", g(cfg.ground_velocity_scale[i]))
+              for i, (n, m) in enumerate(zip(GROUND_VELOCITY_NAMES, (
+                  "GPS ground velocity - V_r tangent, along-track",
+                  "the same, cross-track (right +): drift rate",
+                  "the same, down"), strict=True))]
+    air_obs = track + cmd_ref + cmd_prev + margin + sched + ground
     dmid = [0.5 * (a + b) for a, b in zip(ub.delta_min, ub.delta_max, strict=True)]
     dhalf = [0.5 * (b - a) for a, b in zip(ub.delta_min, ub.delta_max, strict=True)]
     adv_obs = track + [(f"dC{c}", f"current Delta_C_{c}", "-", g(dmid[j]), g(dhalf[j]))
                        for j, c in enumerate(_DELTA_C)]
-    assert tuple(r[0] for r in air_obs) == AIRCRAFT_OBS_NAMES
+    assert tuple(r[0] for r in air_obs) == aircraft_obs_names("ground_velocity")
     assert tuple(r[0] for r in adv_obs) == ADVERSARY_OBS_NAMES
     obs_header = ("index", "name", "meaning", "unit", "offset", "scale")
     return {
         "aircraft_action_table": _rst_table(
             ("index", "name", "meaning", "unit", "half range", "limits [min, max]"), air_act),
         "adversary_action_table": _rst_table(
-            ("index", "name", "meaning", "unit", "a = -1", "a = +1"), adv_act),
+            ("index", "name", "meaning", "unit", "a = -1 (lo_k)", "a = +1 (hi_k)"), adv_act),
         "aircraft_observation_table": _rst_table(
             obs_header, [(str(i), *r) for i, r in enumerate(air_obs)]),
         "adversary_observation_table": _rst_table(

@@ -1,6 +1,6 @@
 """Native batched TorchRL environment over :class:`~cz150_marl.envs.core.GameCore`.
 
-Laid out exactly as TorchRL's ``PettingZooWrapper`` lays out ``cz150_rarl_v0`` (one group per
+Laid out exactly as TorchRL's ``PettingZooWrapper`` lays out ``cz150_rarl_v1`` (one group per
 agent, agent dimension 1), so policies and losses are written once for both:
 
 =================================  ==================  =====================================
@@ -33,8 +33,9 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from cz150_marl.aircraft import AircraftParams
+from cz150_marl.envs.channels import REWARD_TERMS
 from cz150_marl.envs.config import EnvConfig
-from cz150_marl.envs.core import REWARD_TERMS, GameCore
+from cz150_marl.envs.core import GameCore
 
 __all__ = ["Cz150TorchRLEnv", "make_torchrl_env", "INFO_KEYS", "FixedPolicy"]
 
@@ -119,6 +120,7 @@ class Cz150TorchRLEnv(EnvBase):
         self._seeds = torch.arange(n, device=self.device) + int(seed)
         self._episodes = torch.full((n,), -1, dtype=torch.long, device=self.device)
         self._state: dict[str, torch.Tensor] | None = None
+        self._adversary_mask: torch.Tensor | None = None
         self._make_specs()
 
     # ------------------------------------------------------------------ specs
@@ -304,10 +306,28 @@ class Cz150TorchRLEnv(EnvBase):
             raise RuntimeError("call reset() before step()")
         actions = self._actions(tensordict)
         self._state, out = self.core.step(self._state, actions["aircraft"],
-                                          actions.get("adversary"), self._clip_aircraft)
+                                          actions.get("adversary"), self._clip_aircraft,
+                                          self._adversary_mask)
         info = info_from_out(out, torch.float32, self.info_keys)
         self._remember(out, info, out["terminated"], out["truncated"])
         return self._pack(out, info, out["reward"], out["terminated"], out["truncated"])
+
+    def set_adversary_mask(self, mask: torch.Tensor | None) -> None:
+        """Let the adversary act only in the envs where ``mask`` (N,) bool is True; the others
+        draw Delta_C as the ``stochastic`` mode does (same seeded draws). None (the default):
+        the adversary acts everywhere. The adversary's actions are still taken (and its
+        observations returned) in every env; only their effect is masked.
+        """
+        if mask is None:
+            self._adversary_mask = None
+            return
+        if self.cfg.uncertainty != "adversarial":
+            raise ValueError("an adversary mask needs uncertainty='adversarial'")
+        mask = torch.as_tensor(mask, device=self.device)
+        if mask.dtype != torch.bool or tuple(mask.shape) != (self.batch_size[0],):
+            raise ValueError(f"adversary mask must be a bool tensor of shape "
+                             f"({self.batch_size[0]},), got {mask.dtype} {tuple(mask.shape)}")
+        self._adversary_mask = mask
 
     @property
     def state(self) -> dict[str, torch.Tensor] | None:

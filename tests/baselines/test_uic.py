@@ -469,13 +469,13 @@ def test_nominal_flights_follow_all_20_patterns() -> None:
 
 @needs_set
 def test_disturbed_stochastic_flights_complete() -> None:
-    """Full SPEC 5 disturbances (wind, Dryden, noise, delay, initial offset) and stochastic
-    Delta_C: a sample of 20 trials flies to the end. (Over 1000 trials the shipped set still
-    fails 0.4-0.8 %, on the |kappa| = 0.02 patterns; see the README, "Switched UIC
-    baseline".)"""
+    """Full disturbances (wind, Dryden, noise, delay, initial offset) and stochastic Delta_C
+    (per-second rates, Delta_C_0 drawn): at most one of a sample of 20 trials ends early.
+    (Over the evaluation's 1000 trials the shipped set fails 1.1 %; docs/learning.md,
+    "Re-baseline".)"""
     from cz150_marl.envs.config import EnvConfig
     from cz150_marl.evaluation.trials import trial_seeds
 
     res, _ = _fly(EnvConfig(), "stochastic", trial_seeds(20, 1000))
-    assert not res["failed"].any(), (res["steps"], res["maxpe"])
+    assert res["failed"].sum() <= 1, (res["steps"], res["maxpe"])
     assert np.all(np.isfinite(res["mpe"]))

@@ -1,4 +1,4 @@
-"""PettingZoo ParallelEnv ``cz150_rarl_v0``: API conformance, determinism, pickling, physics."""
+"""PettingZoo ParallelEnv ``cz150_rarl_v1``: API conformance, determinism, pickling, physics."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import torch
 from pettingzoo.test import parallel_api_test
 
 import cz150_marl
+from cz150_marl.envs.channels import KAPPA_SCALE, REWARD_TERMS
 from cz150_marl.envs.config import EnvConfig
-from cz150_marl.envs.core import KAPPA_SCALE, REWARD_TERMS
 from cz150_marl.envs.pettingzoo_env import Cz150ParallelEnv, parallel_env, space_tables
 from cz150_marl.envs.torchrl_env import INFO_KEYS
 
@@ -70,10 +70,12 @@ def test_agents_spaces_metadata(mode):
     env = parallel_env(uncertainty=mode)
     want = ["aircraft", "adversary"] if mode == "adversarial" else ["aircraft"]
     assert env.possible_agents == want
-    assert env.metadata["name"] == "cz150_rarl_v0"
+    assert env.metadata["name"] == "cz150_rarl_v1"
     assert env.metadata["render_modes"] == ["human", "rgb_array"]
     assert env.metadata["is_parallelizable"] is True
-    dims = {"aircraft": (27, 4), "adversary": (19, 6)}
+    dims = {"aircraft": (30, 4), "adversary": (19, 6)}  # 27 paper channels + GPS velocity
+    assert parallel_env(uncertainty=mode, observation="paper").observation_space(
+        "aircraft").shape == (27,)
     for a in want:
         obs_space, act_space = env.observation_space(a), env.action_space(a)
         assert obs_space is env.observation_space(a) and act_space is env.action_space(a)

@@ -1,0 +1,61 @@
+"""Channel tables of the game: names, units and default scales of every observation entry.
+
+One home for the names the env adapters, the ONNX export and the docs use. The scales here are
+the defaults of ``EnvConfig.tracking_scale`` / ``EnvConfig.ground_velocity_scale``.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["TRACKING_NAMES", "TRACKING_SCALE", "WIDE_TRACKING_SCALE", "TRACKING_UNITS",
+           "AIRCRAFT_OBS_NAMES",
+           "GROUND_VELOCITY_NAMES", "GROUND_VELOCITY_SCALE", "OBSERVATIONS",
+           "aircraft_obs_names", "ADVERSARY_OBS_NAMES", "REWARD_TERMS", "KAPPA_SCALE",
+           "GAMMA_SCALE"]
+
+#: Tracking error y_meas - y_ref (13): rates, airspeed, attitude, path-frame position, f_b.
+TRACKING_NAMES = (
+    "p", "q", "r", "V_r", "phi", "theta", "psi", "along", "cross", "down", "f_x", "f_y", "f_z",
+)
+#: Scale each tracking-error component is divided by before clipping to [-1, 1] (the default of
+#: ``EnvConfig.tracking_scale``; position 10 m, see docs/learning.md).
+TRACKING_SCALE = (1.0, 1.0, 1.0, 10.0, 0.5, 0.5, math.pi, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0)
+#: The project's earlier scales (position 50 m), used by ``experiment=paper`` (the paper prints
+#: no scales).
+WIDE_TRACKING_SCALE = (1.0, 1.0, 1.0, 10.0, 0.5, 0.5, math.pi, 50.0, 50.0, 50.0, 10.0, 10.0,
+                       10.0)
+TRACKING_UNITS = ("rad/s",) * 3 + ("m/s",) + ("rad",) * 3 + ("m",) * 3 + ("m/s^2",) * 3
+_CH = ("dE", "dA", "dR", "dT")
+AIRCRAFT_OBS_NAMES = (
+    tuple(f"err_{n}" for n in TRACKING_NAMES)
+    + tuple(f"{c}_cmd_ref" for c in _CH)
+    + tuple(f"{c}_cmd_prev" for c in _CH)
+    + tuple(f"margin_{c}" for c in _CH)
+    + ("kappa", "gamma")
+)
+#: Ground-velocity error in the path frame (``env.observation="ground_velocity"``): the GPS
+#: ground velocity minus V_r times the reference tangent, along-track, cross-track (right +),
+#: down; the cross-track entry is the cross-track drift rate.
+GROUND_VELOCITY_NAMES = ("vel_along", "vel_cross", "vel_down")
+GROUND_VELOCITY_SCALE = (5.0, 5.0, 5.0)
+#: Aircraft observation layouts: the paper's 27 channels, or those plus the ground velocity.
+OBSERVATIONS = ("paper", "ground_velocity")
+
+
+def aircraft_obs_names(observation: str = "paper") -> tuple[str, ...]:
+    """Channel names of the aircraft observation for an ``env.observation`` layout."""
+    if observation == "paper":
+        return AIRCRAFT_OBS_NAMES
+    if observation == "ground_velocity":
+        return AIRCRAFT_OBS_NAMES + tuple(f"err_{n}" for n in GROUND_VELOCITY_NAMES)
+    raise ValueError(f"env.observation must be one of {OBSERVATIONS}, got {observation!r}")
+
+
+ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + (
+    "dCX", "dCY", "dCZ", "dCL", "dCM", "dCN",
+)
+#: Named reward terms (summed into the aircraft reward; the adversary gets the negative).
+REWARD_TERMS = ("tracking_rates", "tracking_attitude", "tracking_position", "margin", "rate")
+KAPPA_SCALE = 0.02
+GAMMA_SCALE = 0.21
