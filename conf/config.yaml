@@ -1,9 +1,10 @@
-# cz150-marl training run. Defaults reproduce the paper: RARL, Table III, N_iter = 100.
+# cz150-marl training run: RARL, N_iter = 100, the project's recipe (docs/learning.md).
+# experiment=paper gives the paper's exact setting (Table III, 27-channel observation).
 defaults:
   - aircraft: cz150
   - env: default
   - train: rarl
-  - ppo: paper
+  - ppo: default
   - logging: default
   - experiment: null
   - override hydra/job_logging: default

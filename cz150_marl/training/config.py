@@ -38,7 +38,14 @@ class PPOConfig:
         ent_coef: entropy coefficient. vf_coef: value-loss coefficient (MSE loss, i.e. SB3's
             0.5 * mean((R - V)^2)). max_grad_norm: gradient clipping (global norm).
         normalize_advantage: per-minibatch advantage normalisation (SB3 default).
+        separate_grad_clip: clip the actor's and the critic's gradients to ``max_grad_norm``
+            each, instead of one global norm over both (SB3). With one norm the critic's
+            gradient (30-190 early in training) dominates, and the actor's step shrinks with it
+            (docs/learning.md).
         hidden: hidden widths of every actor and critic MLP. log_std_init: initial log std.
+
+    The defaults are the training recipe of this project (docs/learning.md); ``ppo=paper``
+    (``conf/ppo/paper.yaml``) is Table III with SB3's defaults.
     """
 
     lr: float = 3e-4
@@ -46,13 +53,14 @@ class PPOConfig:
     n_steps: int = 2048
     minibatch_size: int = 64
     n_epochs: int = 10
-    gamma: float = 0.99
+    gamma: float = 0.995
     gae_lambda: float = 0.95
     clip_epsilon: float = 0.2
     ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     normalize_advantage: bool = True
+    separate_grad_clip: bool = True
     hidden: tuple[int, ...] = (64, 64)
     log_std_init: float = 0.0
 
@@ -71,6 +79,16 @@ class TrainConfig:
             iterations (``checkpoints/last.pt`` is rewritten after every phase).
         uic_controllers: path of the UIC controller set (``adversary_vs_uic``); empty = the
             shipped one.
+        adversary_share: ``rarl`` only: share of the envs in which the adversary acts while
+            the aircraft collects its samples (the first round(share * n_envs) envs; the
+            others draw Delta_C as the stochastic mode does). 1.0 is Algorithm 1; below 1 the
+            aircraft learns from a mixture of adversarial and stochastic uncertainty
+            (docs/learning.md). The adversary's own phase always faces it everywhere.
+        eval_every: every this many iterations (and at the end) fly the deterministic
+            aircraft policy on ``eval_trials`` fixed trials (stochastic uncertainty, full
+            disturbances, patterns cycled) and log ``eval/mpe``, ``eval/maxpe``,
+            ``eval/failure_rate`` and ``eval/full_mpe`` (the learning curve); 0 turns it off.
+        eval_trials: number of those trials (seeds ``EVAL_BASE_SEED + k``).
         num_threads: torch intra-op threads (``torch.set_num_threads``); 0 keeps torch's
             default. 1 is fastest for the paper's small batches (8 envs, minibatch 64) and for
             parallel sweeps: several threads on tiny tensors spin and oversubscribe the cores
@@ -87,6 +105,9 @@ class TrainConfig:
     save_every: int = 10
     uic_controllers: str = ""
     num_threads: int = 1
+    adversary_share: float = 1.0
+    eval_every: int = 10
+    eval_trials: int = 20
 
 
 @dataclass(frozen=True)
@@ -120,6 +141,14 @@ class RunConfig:
                            ("ppo.n_epochs", p.n_epochs)):
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{key} must be a positive integer, got {value!r}")
+        for key, value in (("train.eval_every", t.eval_every),
+                           ("train.eval_trials", t.eval_trials)):
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"{key} must be a non-negative integer, got {value!r}")
+        if not 0.0 < t.adversary_share <= 1.0:
+            raise ValueError(f"train.adversary_share must be in (0, 1], got {t.adversary_share!r}")
+        if t.eval_every > 0 and t.eval_trials < 1:
+            raise ValueError("train.eval_trials must be >= 1 when train.eval_every > 0")
         if not isinstance(t.num_threads, int) or t.num_threads < 0:
             raise ValueError(f"train.num_threads must be a non-negative integer, "
                              f"got {t.num_threads!r}")

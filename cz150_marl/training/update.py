@@ -57,16 +57,32 @@ def _stats(out: TensorDict, grad_norm: torch.Tensor) -> tuple[torch.Tensor, ...]
             out["kl_approx"].detach(), out["clip_fraction"].detach(), grad_norm.detach())
 
 
+def _clip_parts(n: int, split: int | None) -> list[slice]:
+    """The parameter slices whose gradients are clipped as one norm each."""
+    if split is None:
+        return [slice(0, n)]
+    if not 0 < split < n:
+        raise ValueError(f"clip split {split} must lie strictly inside the {n} parameters")
+    return [slice(0, split), slice(split, n)]
+
+
 def eager_update_step(loss: ClipPPOLoss, optim: torch.optim.Adam, group: str,
-                      max_grad_norm: float) -> UpdateStep:
-    """The minibatch step as backward + ``clip_grad_norm_`` + ``Adam.step`` (module docstring)."""
+                      max_grad_norm: float, split: int | None = None) -> UpdateStep:
+    """The minibatch step as backward + ``clip_grad_norm_`` + ``Adam.step`` (module docstring).
+
+    ``split``: clip the first ``split`` parameters (the actor's) and the rest (the critic's)
+    to ``max_grad_norm`` separately (``ppo.separate_grad_clip``); None clips all of them as one
+    norm (SB3). The reported gradient norm is always the total norm before clipping.
+    """
     keys = loss_keys(group)
     params = [p for grp in optim.param_groups for p in grp["params"]]
+    parts = _clip_parts(len(params), split)
 
     def step(*tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
         total, out = _loss_terms(loss, keys, tensors)
         total.backward()
-        gn = torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
+        norms = [torch.nn.utils.clip_grad_norm_(params[sl], max_grad_norm) for sl in parts]
+        gn = torch.stack(norms).square().sum().sqrt()
         optim.step()
         optim.zero_grad(set_to_none=False)
         return _stats(out, gn)
@@ -94,23 +110,24 @@ def init_adam_state(optim: torch.optim.Adam) -> None:
 
 
 def compiled_update_step(loss: ClipPPOLoss, optim: torch.optim.Adam, group: str,
-                         max_grad_norm: float) -> UpdateStep:
+                         max_grad_norm: float, split: int | None = None) -> UpdateStep:
     """The minibatch step as one compiled graph (module docstring).
 
     The optimizer must be a single-group ``torch.optim.Adam`` without weight decay, amsgrad,
     fused or capturable; its hyperparameters are read at compile time (changing ``lr`` later
     recompiles). Falls back to :func:`eager_update_step` if this torch lacks dynamo's
-    ``trace_autograd_ops``.
+    ``trace_autograd_ops``. ``split`` as in :func:`eager_update_step`.
     """
     from torch.optim.adam import adam as functional_adam
 
     if not hasattr(torch._dynamo.config, "trace_autograd_ops"):
-        return eager_update_step(loss, optim, group, max_grad_norm)
+        return eager_update_step(loss, optim, group, max_grad_norm, split)
     if len(optim.param_groups) != 1 or optim.param_groups[0]["weight_decay"]:
         raise ValueError("compiled_update_step needs one Adam param group, no weight decay")
     keys = loss_keys(group)
     grp = optim.param_groups[0]
     params = list(grp["params"])
+    parts = _clip_parts(len(params), split)
     beta1, beta2 = grp["betas"]
     init_adam_state(optim)
 
@@ -118,10 +135,15 @@ def compiled_update_step(loss: ClipPPOLoss, optim: torch.optim.Adam, group: str,
         total, out = _loss_terms(loss, keys, tensors)
         grads = torch.autograd.grad(total, params)
         with torch.no_grad():
-            # clip_grad_norm_'s arithmetic: total 2-norm, coefficient max / (norm + 1e-6) <= 1
-            gn = torch.nn.utils.get_total_norm(grads)
-            coef = (max_grad_norm / (gn + 1e-6)).clamp(max=1.0)
-            grads = [g * coef for g in grads]
+            # clip_grad_norm_'s arithmetic per part: 2-norm, coefficient max / (norm + 1e-6) <= 1
+            clipped, norms = [], []
+            for sl in parts:
+                norm = torch.nn.utils.get_total_norm(grads[sl])
+                coef = (max_grad_norm / (norm + 1e-6)).clamp(max=1.0)
+                clipped += [g * coef for g in grads[sl]]
+                norms.append(norm)
+            gn = torch.stack(norms).square().sum().sqrt()
+            grads = clipped
             state = [optim.state[p] for p in params]
             functional_adam(
                 params, grads, [s["exp_avg"] for s in state], [s["exp_avg_sq"] for s in state],

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 from torchrl.objectives import ClipPPOLoss
 
+from cz150_marl.training import update as update_mod
 from cz150_marl.training.models import make_actor, make_critic
 from cz150_marl.training.update import (
     LOSS_KEYS,
@@ -12,6 +14,9 @@ from cz150_marl.training.update import (
     eager_update_step,
     init_adam_state,
 )
+
+#: Parameter tensors of the actor (3 linear layers + log_std).
+N_ACTOR = sum(1 for _ in make_actor("aircraft", 27, 4, (64, 64), 0.0).parameters())
 
 
 def _setup(seed: int):
@@ -71,3 +76,41 @@ def test_init_adam_state_matches_adams_lazy_init() -> None:
         assert sa.keys() == sb.keys()
         assert sa["step"].dtype == sb["step"].dtype and sa["step"].shape == sb["step"].shape
         assert sa["exp_avg"].shape == sb["exp_avg"].shape
+
+
+def test_compiled_split_clip_matches_eager_split_clip() -> None:
+    """ppo.separate_grad_clip: actor and critic clipped to the norm each, both paths agree."""
+    loss_e, optim_e, params_e = _setup(0)
+    loss_c, optim_c, params_c = _setup(0)
+    split = N_ACTOR  # the actor's parameters come first in the optimizer
+    eager = eager_update_step(loss_e, optim_e, "aircraft", 0.5, split)
+    compiled = compiled_update_step(loss_c, optim_c, "aircraft", 0.5, split)
+    g = torch.Generator().manual_seed(1)
+    for _ in range(3):
+        mb = _batch(64, g)
+        out_e = eager(*mb)
+        out_c = compiled(*[t.clone() for t in mb])
+        for a, b in zip(out_c, out_e, strict=True):
+            torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+        for p, q in zip(params_c, params_e, strict=True):
+            torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
+
+
+def test_split_clip_parts_and_reported_norm() -> None:
+    """The reported norm is the total pre-clip norm; a split must lie inside the parameters."""
+    loss, optim, params = _setup(0)
+    n_actor = N_ACTOR
+    mb = _batch(64, torch.Generator().manual_seed(2))
+    mb[4] = mb[4] * 100.0  # large value targets: the critic's gradient dominates one norm
+    total, _ = update_mod._loss_terms(loss, update_mod.loss_keys("aircraft"), mb)
+    grads = torch.autograd.grad(total, params)
+    actor_norm = torch.nn.utils.get_total_norm(grads[:n_actor])
+    critic_norm = torch.nn.utils.get_total_norm(grads[n_actor:])
+    assert critic_norm > 10 * actor_norm  # the situation the option is for
+    loss2, optim2, _ = _setup(0)
+    out = eager_update_step(loss2, optim2, "aircraft", 0.5, n_actor)(*[t.clone() for t in mb])
+    torch.testing.assert_close(out[4], torch.hypot(actor_norm, critic_norm), rtol=1e-4, atol=0)
+    assert update_mod._clip_parts(10, None) == [slice(0, 10)]
+    assert update_mod._clip_parts(10, 4) == [slice(0, 4), slice(4, 10)]
+    with pytest.raises(ValueError, match="split"):
+        eager_update_step(loss, optim, "aircraft", 0.5, len(params))
