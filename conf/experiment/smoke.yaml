@@ -6,6 +6,7 @@ train:
   compile_env: false
   compile_update: false
   compile_policy: false
+  eval_trials: 4          # the learning-curve point at the end flies 4 short-lived trials
 ppo:
   n_steps: 64
   minibatch_size: 64

@@ -40,7 +40,13 @@ from torchrl.objectives.value import GAE
 from cz150_marl.envs.torchrl_env import Cz150TorchRLEnv
 from cz150_marl.training.checkpoint import atomic_save, load_file, rng_state, set_rng_state
 from cz150_marl.training.config import RunConfig
-from cz150_marl.training.models import make_actor, make_critic, policy_net, save_policy
+from cz150_marl.training.models import (
+    DeterministicPolicy,
+    make_actor,
+    make_critic,
+    policy_net,
+    save_policy,
+)
 from cz150_marl.training.update import (
     compiled_update_step,
     eager_update_step,
@@ -48,9 +54,13 @@ from cz150_marl.training.update import (
     loss_keys,
 )
 
-__all__ = ["Trainer", "CHECKPOINT_VERSION"]
+__all__ = ["Trainer", "CHECKPOINT_VERSION", "EVAL_BASE_SEED"]
 
 CHECKPOINT_VERSION = 1
+#: First env seed of the learning-curve trials (apart from evaluate.py's and learning_check's).
+EVAL_BASE_SEED = 3_000_000
+#: Learning-curve columns of metrics.csv (NaN in the rows of iterations not evaluated).
+EVAL_KEYS = ("eval/mpe", "eval/maxpe", "eval/failure_rate", "eval/full_mpe", "time/eval_s")
 
 
 def _env_seed(seed: int, iteration: int) -> int:
@@ -122,6 +132,7 @@ class Trainer:
         # metrics of the phases done in the current iteration (checkpointed with them, so a
         # run killed between phases still logs a complete row for that iteration)
         self._pending: dict[str, Any] = {}
+        self._eval_core = None
 
     # ----------------------------------------------------------------- set-up
     def _make_env(self, seed: int) -> Cz150TorchRLEnv:
@@ -148,9 +159,25 @@ class Trainer:
         self._iter = iter(self._collector)
         self._episode_return.zero_()
 
+    def _set_adversary_mask(self, g: str) -> None:
+        """``train.adversary_share`` < 1: in the aircraft's phase of ``rarl`` only the first
+        round(share * n_envs) envs face the adversary, the rest stochastic Delta_C.
+        """
+        share = self.cfg.train.adversary_share
+        if self.cfg.train.mode != "rarl" or share >= 1.0:
+            return
+        if g == "aircraft":
+            n = self.cfg.train.n_envs
+            k = max(1, round(share * n))
+            self.env.set_adversary_mask(torch.arange(n, device=self.device) < k)
+        else:
+            self.env.set_adversary_mask(None)
+
     def _make_update_step(self, g: str):
         make = compiled_update_step if self.cfg.train.compile_update else eager_update_step
-        return make(self.loss[g], self.optim[g], g, self.cfg.ppo.max_grad_norm)
+        split = (len(list(self.actor[g].parameters())) if self.cfg.ppo.separate_grad_clip
+                 else None)
+        return make(self.loss[g], self.optim[g], g, self.cfg.ppo.max_grad_norm, split)
 
     # ---------------------------------------------------------------- updates
     def ppo_update(self, g: str, batch: TensorDictBase) -> dict[str, float]:
@@ -220,6 +247,35 @@ class Trainer:
             f"rollout/{g}/episode_return": (sum(returns) / len(returns)) if returns
             else float("nan"),
         }
+
+    def learning_curve_point(self) -> dict[str, float]:
+        """Fly the deterministic aircraft policy on the fixed learning-curve trials.
+
+        ``train.eval_trials`` trials (env seeds ``EVAL_BASE_SEED + k``, patterns cycled) under
+        stochastic uncertainty with the run's disturbances, eager on the CPU. Returns
+        ``eval/mpe``, ``eval/maxpe`` (means over trials, m), ``eval/failure_rate`` and
+        ``eval/full_mpe`` (an early termination counts the termination threshold for the rest
+        of the nominal episode); empty when the run trains no aircraft.
+        """
+        if "aircraft" not in self.groups:
+            return {}
+        from cz150_marl.evaluation.trials import make_core, run_trials, trial_patterns, trial_seeds
+
+        cfg = self.cfg
+        if self._eval_core is None:
+            self._eval_core = make_core(cfg.env, "stochastic", cfg.aircraft)
+        core = self._eval_core
+        n = cfg.train.eval_trials
+        net = policy_net(self.actor["aircraft"])
+        policy = DeterministicPolicy(net)
+        res = run_trials(core, policy, trial_seeds(n, EVAL_BASE_SEED),
+                         patterns=trial_patterns(core, n, "cycle"), batch_size=n)
+        steps, nominal = res["steps"].astype(float), res["nominal_steps"].astype(float)
+        limit = cfg.env.termination.max_path_error
+        full = (res["mpe"] * steps + limit * (nominal - steps).clip(min=0.0)) / nominal
+        return {"eval/mpe": float(res["mpe"].mean()), "eval/maxpe": float(res["maxpe"].mean()),
+                "eval/failure_rate": float(res["failed"].mean()),
+                "eval/full_mpe": float(full.mean())}
 
     # ------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
@@ -319,6 +375,7 @@ class Trainer:
         try:
             while self.iteration < n_iter:
                 g = self.groups[self.phase]
+                self._set_adversary_mask(g)
                 t0 = time.perf_counter()
                 with set_exploration_type(ExplorationType.RANDOM):
                     batch = next(self._iter)
@@ -338,7 +395,15 @@ class Trainer:
                 if self.phase == len(self.groups):
                     self.phase = 0
                     self.iteration += 1
-                    row = {"iteration": self.iteration, **pending}
+                    every = self.cfg.train.eval_every
+                    row = {"iteration": self.iteration}
+                    if every > 0 and "aircraft" in self.groups:
+                        row.update(dict.fromkeys(EVAL_KEYS, float("nan")))
+                        if self.iteration % every == 0 or self.iteration == n_iter:
+                            t3 = time.perf_counter()
+                            pending.update(self.learning_curve_point())
+                            pending["time/eval_s"] = time.perf_counter() - t3
+                    row.update(pending)
                     pending.clear()
                     self._log(row)
                     self.save_checkpoint(numbered=(self.iteration % self.cfg.train.save_every

@@ -112,3 +112,41 @@ def test_progress_without_a_terminal_prints_plain_lines(tmp_path, capsys) -> Non
     out = capsys.readouterr()
     assert "RARL 1/2" in out.out and "RARL 2/2" in out.out and "path_err" in out.out
     assert "\r" not in out.err
+
+
+def test_learning_curve_point_and_metrics_columns(tmp_path) -> None:
+    """Every eval_every iterations (and at the end) the metrics row carries eval/*; other
+    rows carry NaN there, so metrics.csv keeps one header."""
+    import csv
+    import dataclasses
+    import math
+
+    cfg = tiny_config(mode="stochastic")
+    cfg = dataclasses.replace(
+        cfg, train=dataclasses.replace(cfg.train, n_iter=3, eval_every=2, eval_trials=3),
+        logging=LoggingConfig(csv=True, tensorboard=False, progress=False))
+    tr = Trainer(cfg, tmp_path)
+    point = tr.learning_curve_point()
+    assert set(point) == {"eval/mpe", "eval/maxpe", "eval/failure_rate", "eval/full_mpe"}
+    assert all(math.isfinite(v) for v in point.values())
+    assert 0.0 <= point["eval/failure_rate"] <= 1.0
+    assert point["eval/full_mpe"] >= point["eval/mpe"] - 1e-9
+    tr.run()
+    with open(tmp_path / "metrics.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    evaluated = [math.isfinite(float(r["eval/mpe"])) for r in rows]
+    assert evaluated == [False, True, True]  # iteration 2 (every 2) and the last one
+    # an adversary-only run has no aircraft to fly: no eval columns at all
+    adv = Trainer(tiny_config(mode="rarl"), tmp_path / "adv")
+    adv.groups = ("adversary",)
+    assert adv.learning_curve_point() == {}
+
+
+def test_eval_config_validation() -> None:
+    import pytest
+
+    with pytest.raises(ValueError, match="train.eval_every"):
+        RunConfig(train=TrainConfig(eval_every=-1))
+    with pytest.raises(ValueError, match="train.eval_trials"):
+        RunConfig(train=TrainConfig(eval_every=5, eval_trials=0))

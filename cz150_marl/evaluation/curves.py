@@ -1,0 +1,134 @@
+"""Learning curves of training runs: the ``eval/*`` columns of their ``metrics.csv``.
+
+Every ``train.eval_every`` iterations the trainer flies the deterministic aircraft policy on a
+fixed set of trials (:meth:`cz150_marl.training.rarl.Trainer.learning_curve_point`) and logs
+the mean MPE, MaxPE, failure rate and full-episode MPE. This module reads those rows and draws
+them against the aircraft's training samples, one colour per training mode (RARL,
+stochastic), one thin line per run and the mean over runs bold::
+
+    python -m cz150_marl.evaluation.curves outputs/rarl outputs/stochastic --out curves.png
+
+Arguments are run directories or folders below which every run directory is used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cz150_marl.evaluation.policies import METHOD_LABELS, discover_runs, load_run_config
+
+__all__ = ["Curve", "load_curve", "load_curves", "learning_curve_figure", "main"]
+
+#: (column, axis label) of the panels.
+PANELS = (("eval/mpe", "MPE (m)"), ("eval/maxpe", "MaxPE (m)"),
+          ("eval/failure_rate", "failure rate"), ("eval/full_mpe", "full-episode MPE (m)"))
+
+
+@dataclass
+class Curve:
+    """One run's learning curve: ``samples`` (aircraft env-steps trained on) and a column per
+    panel, at the evaluated iterations.
+    """
+
+    label: str
+    run_dir: Path
+    samples: np.ndarray
+    values: dict[str, np.ndarray]
+
+
+def load_curve(run_dir: str | Path) -> Curve:
+    """Read a run's evaluated rows; ``ValueError`` if it logged none (``train.eval_every=0``)."""
+    run_dir = Path(run_dir)
+    cfg = load_run_config(run_dir)
+    path = run_dir / "metrics.csv"
+    if not path.is_file():
+        raise ValueError(f"{run_dir}: no metrics.csv")
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh)
+                if r.get("eval/mpe") not in (None, "", "nan")]
+    if not rows:
+        raise ValueError(f"{run_dir}: metrics.csv has no eval/* rows (train.eval_every=0?)")
+    per_iter = cfg.train.n_envs * cfg.ppo.n_steps
+    samples = np.array([int(float(r["iteration"])) * per_iter for r in rows], dtype=float)
+    values = {k: np.array([float(r[k]) for r in rows]) for k, _ in PANELS}
+    label = METHOD_LABELS.get(cfg.train.mode, cfg.train.mode)
+    if cfg.env.observation == "paper" and cfg.ppo.gamma == 0.99:
+        label += " (paper setting)"
+    return Curve(label, run_dir, samples, values)
+
+
+def load_curves(paths: Iterable[str | Path]) -> list[Curve]:
+    """Curves of every run below ``paths`` that has any (the others are skipped)."""
+    curves = []
+    for run in discover_runs(paths):
+        try:
+            curves.append(load_curve(run))
+        except ValueError:
+            continue
+    return curves
+
+
+def learning_curve_figure(curves: Sequence[Curve], path: str | Path,
+                          title: str = "Learning curves (fixed evaluation trials, stochastic)"
+                          ) -> Path:
+    """One panel per :data:`PANELS` entry; runs of one label share a colour."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = list(dict.fromkeys(c.label for c in curves))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(4.0 * len(PANELS), 3.6),
+                             constrained_layout=True)
+    for ax, (key, ylabel) in zip(axes, PANELS, strict=True):
+        for i, label in enumerate(labels):
+            mine = [c for c in curves if c.label == label]
+            colour = colours[i % len(colours)]
+            for c in mine:
+                ax.plot(c.samples / 1e6, c.values[key], color=colour, alpha=0.3, lw=0.8)
+            n = min(len(c.samples) for c in mine)
+            mean = np.mean([c.values[key][:n] for c in mine], axis=0)
+            ax.plot(mine[0].samples[:n] / 1e6, mean, color=colour, lw=2,
+                    label=f"{label} ({len(mine)} run{'s' if len(mine) > 1 else ''})")
+        ax.set_xlabel("aircraft samples (M)")
+        ax.set_ylabel(ylabel)
+        if key != "eval/failure_rate":
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("paths", nargs="+", help="run directories or folders of runs")
+    ap.add_argument("--out", type=Path, default=Path("learning_curves.png"))
+    args = ap.parse_args(argv)
+    curves = load_curves(args.paths)
+    if not curves:
+        print("no run with eval/* rows found below", " ".join(args.paths))
+        return 1
+    learning_curve_figure(curves, args.out)
+    for c in curves:
+        last = {k.split("/")[1]: c.values[k][-1] for k, _ in PANELS}
+        print(f"{c.label:28s} {c.run_dir}  {c.samples[-1] / 1e6:5.2f} M samples  " + "  ".join(
+            f"{k} {v:.3g}" for k, v in last.items() if math.isfinite(v)))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
