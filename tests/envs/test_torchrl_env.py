@@ -278,3 +278,29 @@ def test_fast_step_and_maybe_reset_equals_torchrl_generic_path() -> None:
         for key in out_s["next"].keys(True, True):
             assert torch.equal(out_f["next", key], out_s["next", key]), key
     assert resets > 0  # the comparison covered partial resets
+
+
+def test_adversary_mask_draws_stochastic_delta_c_where_off():
+    """Envs with the mask off evolve exactly as the stochastic mode (same seeded draws); envs
+    with it on follow the adversary."""
+    n = 4
+    adv = make_torchrl_env(n, seed=5, uncertainty="adversarial", **SHORT)
+    sto = make_torchrl_env(n, seed=5, uncertainty="stochastic", **SHORT)
+    mask = torch.tensor([True, False, True, False])
+    adv.set_adversary_mask(mask)
+    ta, ts = adv.reset(), sto.reset()
+    for _ in range(15):
+        ta["aircraft", "action"] = torch.zeros(n, 1, 4)
+        ta["adversary", "action"] = torch.ones(n, 1, 6)
+        ts["aircraft", "action"] = torch.zeros(n, 1, 4)
+        na, ns = adv.step(ta)["next"], sto.step(ts)["next"]
+        da = na["aircraft", "info", "delta_c"][:, 0]
+        ds = ns["aircraft", "info", "delta_c"][:, 0]
+        assert torch.equal(da[~mask], ds[~mask])
+        assert not torch.equal(da[mask], ds[mask])
+        ta, ts = na, ns
+    adv.set_adversary_mask(None)
+    with pytest.raises(ValueError, match="shape"):
+        adv.set_adversary_mask(torch.ones(3, dtype=torch.bool))
+    with pytest.raises(ValueError, match="adversarial"):
+        sto.set_adversary_mask(torch.ones(n, dtype=torch.bool))
