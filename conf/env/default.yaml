@@ -34,6 +34,8 @@ reward:                   # paper III-D
   k2_attitude: 5.0        # 1/rad
   k1_position: 0.5
   k2_position: 0.37       # 1/m
+  k1_airspeed: 0.0        # airspeed term (not in the paper; 0 = off)
+  k2_airspeed: 0.5        # 1/(m/s)
   k3: 0.05                # log control-margin barrier
   k4: 0.2                 # command-rate penalty (commands normalised per channel)
   margin_eps: 1.0e-6

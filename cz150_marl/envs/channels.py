@@ -56,6 +56,7 @@ ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + (
     "dCX", "dCY", "dCZ", "dCL", "dCM", "dCN",
 )
 #: Named reward terms (summed into the aircraft reward; the adversary gets the negative).
-REWARD_TERMS = ("tracking_rates", "tracking_attitude", "tracking_position", "margin", "rate")
+REWARD_TERMS = ("tracking_rates", "tracking_attitude", "tracking_position", "tracking_airspeed",
+                "margin", "rate")
 KAPPA_SCALE = 0.02
 GAMMA_SCALE = 0.21

@@ -24,6 +24,8 @@ class RewardConfig:
         k1_rates, k2_rates: weight and decay of the p, q, r error terms (1/(rad/s)).
         k1_attitude, k2_attitude: phi, theta, psi terms (1/rad).
         k1_position, k2_position: along-, cross-track and vertical terms (1/m).
+        k1_airspeed, k2_airspeed: an airspeed term k1 exp(-k2 abs(V_r - V_r,nom)) (1/(m/s));
+            not in the paper (k1 = 0 there), an option of this project (docs/learning.md).
         k3: weight of the log control-margin barrier. k4: weight of the command-rate penalty
             (on commands normalised per channel by the half-width of the limit box).
         margin_eps: the 1e-6 inside log(m + eps).
@@ -35,6 +37,8 @@ class RewardConfig:
     k2_attitude: float = 5.0
     k1_position: float = 0.5
     k2_position: float = 0.37
+    k1_airspeed: float = 0.0
+    k2_airspeed: float = 0.5
     k3: float = 0.05
     k4: float = 0.2
     margin_eps: float = 1e-6

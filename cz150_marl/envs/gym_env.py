@@ -28,8 +28,9 @@ class AircraftGymEnv(gym.Env):
         **options: passed to :func:`cz150_marl.parallel_env` (EnvConfig fields, ``aircraft``,
             ``render_mode``, ...).
 
-    The observation (27,), action (4,), reward and termination are the aircraft's of
-    :class:`~cz150_marl.envs.pettingzoo_env.Cz150ParallelEnv`; ``info`` is the aircraft's info.
+    The observation ((30,), or (27,) with ``observation="paper"``), action (4,), reward and
+    termination are the aircraft's of :class:`~cz150_marl.envs.pettingzoo_env.Cz150ParallelEnv`;
+    ``info`` is the aircraft's info.
     """
 
     metadata = Cz150ParallelEnv.metadata

@@ -121,9 +121,9 @@ class Cz150ParallelEnv(ParallelEnv):
     4      err_phi        roll angle error                                rad    0          0.5
     5      err_theta      pitch angle error                               rad    0          0.5
     6      err_psi        heading error (wrapped)                         rad    0          3.142
-    7      err_along      along-track position error                      m      0          50
-    8      err_cross      cross-track position error (right +)            m      0          50
-    9      err_down       vertical position error (down +)                m      0          50
+    7      err_along      along-track position error                      m      0          10
+    8      err_cross      cross-track position error (right +)            m      0          10
+    9      err_down       vertical position error (down +)                m      0          10
     10     err_f_x        specific force error, body x                    m/s^2  0          10
     11     err_f_y        specific force error, body y                    m/s^2  0          10
     12     err_f_z        specific force error, body z                    m/s^2  0          10
@@ -141,9 +141,9 @@ class Cz150ParallelEnv(ParallelEnv):
     24     margin_dT      motor speed control margin m in [0, 1]          -      0          1
     25     kappa          path curvature kappa_k at s_k                   1/m    0          0.02
     26     gamma          flight-path angle gamma_k at s_k                rad    0          0.21
-    27     err_vel_along  GPS ground velocity - V_r tangent, along-track  m/s    0          10
-    28     err_vel_cross  the same, cross-track (right +): drift rate     m/s    0          10
-    29     err_vel_down   the same, down                                  m/s    0          10
+    27     err_vel_along  GPS ground velocity - V_r tangent, along-track  m/s    0          5
+    28     err_vel_cross  the same, cross-track (right +): drift rate     m/s    0          5
+    29     err_vel_down   the same, down                                  m/s    0          5
     =====  =============  ==============================================  =====  =========  ======
 
     =====  =========  ====================================  =====  ======  ======
@@ -156,9 +156,9 @@ class Cz150ParallelEnv(ParallelEnv):
     4      err_phi    roll angle error                      rad    0       0.5
     5      err_theta  pitch angle error                     rad    0       0.5
     6      err_psi    heading error (wrapped)               rad    0       3.142
-    7      err_along  along-track position error            m      0       50
-    8      err_cross  cross-track position error (right +)  m      0       50
-    9      err_down   vertical position error (down +)      m      0       50
+    7      err_along  along-track position error            m      0       10
+    8      err_cross  cross-track position error (right +)  m      0       10
+    9      err_down   vertical position error (down +)      m      0       10
     10     err_f_x    specific force error, body x          m/s^2  0       10
     11     err_f_y    specific force error, body y          m/s^2  0       10
     12     err_f_z    specific force error, body z          m/s^2  0       10
@@ -173,7 +173,7 @@ class Cz150ParallelEnv(ParallelEnv):
     Rewards
     -------
     The aircraft reward (paper III-D, on true errors at step k+1 and the command of step k) is
-    the sum of five named terms, each also returned in ``infos`` as ``reward_<term>``:
+    the sum of six named terms, each also returned in ``infos`` as ``reward_<term>``:
 
     =====================  ==============================================================
     term                   value
@@ -181,6 +181,7 @@ class Cz150ParallelEnv(ParallelEnv):
     ``tracking_rates``     sum over p, q, r of k1 exp(-k2 abs(e)), k1 = 0.1, k2 = 1 s/rad
     ``tracking_attitude``  sum over phi, theta, psi, k1 = 0.2, k2 = 5 1/rad
     ``tracking_position``  sum over along, cross, down, k1 = 0.5, k2 = 0.37 1/m
+    ``tracking_airspeed``  k1 exp(-k2 abs(V_r - 21 m/s)), k1 = 0 (off, as in the paper)
     ``margin``             k3 sum_i log(m_i + 1e-6), k3 = 0.05
     ``rate``               -k4 sum_i ((cmd_k,i - cmd_k-1,i) / box half-width_i)^2, k4 = 0.2
     =====================  ==============================================================
@@ -208,7 +209,7 @@ class Cz150ParallelEnv(ParallelEnv):
     (path length / V_r, 799 to 1353 steps). After either, ``agents`` is empty.
 
     Infos (at reset and at every step, the same keys for every agent, float32 numpy):
-    ``path_error`` [m] (true), ``reward_<term>`` for the five terms (0 at reset),
+    ``path_error`` [m] (true), ``reward_<term>`` for the six terms (0 at reset),
     ``delta_c`` (6,) current Delta_C, ``cmd`` (4,) delta_cmd_k, ``saturated`` (4,) 1.0 where
     the command sits on a limit (exactly the keys of ``torchrl_env.INFO_KEYS``).
 
