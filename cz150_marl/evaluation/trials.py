@@ -14,7 +14,7 @@ the batch stays full and there is no tail of idle slots waiting for the longest 
 with nothing left replay a finished trial whose results are discarded. Because trials are keyed
 by their seed, slot assignment and batch size do not change any trial's random numbers.
 
-The aircraft policy acts deterministically: ``policy(obs)`` (N, 27) -> (N, 4), or with
+The aircraft policy acts deterministically: ``policy(obs)`` (N, obs_dim) -> (N, 4), or with
 ``uses_context = True`` ``policy(obs, context)`` with the same context the TorchRL env gives
 fixed policies; ``reset(mask)`` (if present) is called whenever slots start a trial.
 """

@@ -363,7 +363,7 @@ class Trainer:
 
             # a live bar on a terminal; in a log file (SLURM, nohup) tqdm's carriage returns
             # would be noise, so there a plain line every ~5 % of the run instead
-            bar = tqdm(total=n_iter, initial=self.iteration, desc="RARL", unit="it",
+            bar = tqdm(total=n_iter, initial=self.iteration, desc=self.cfg.train.mode, unit="it",
                        dynamic_ncols=True, disable=None)
             if bar.disable:
                 bar = None
@@ -415,7 +415,8 @@ class Trainer:
                                                         or self.iteration == n_iter):
                         err = next((v for k, v in row.items()
                                     if k.endswith("/path_error_mean")), float("nan"))
-                        print(f"RARL {self.iteration}/{n_iter}  path_err {err:.2f} m  "
+                        print(f"{self.cfg.train.mode} {self.iteration}/{n_iter}  "
+                              f"path_err {err:.2f} m  "
                               f"{time.perf_counter() - t_run:.0f} s", flush=True)
                 else:
                     self.save_checkpoint()

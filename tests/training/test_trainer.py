@@ -110,7 +110,7 @@ def test_progress_without_a_terminal_prints_plain_lines(tmp_path, capsys) -> Non
                               logging=dataclasses.replace(cfg.logging, progress=True))
     Trainer(cfg, tmp_path).run()
     out = capsys.readouterr()
-    assert "RARL 1/2" in out.out and "RARL 2/2" in out.out and "path_err" in out.out
+    assert "rarl 1/2" in out.out and "rarl 2/2" in out.out and "path_err" in out.out
     assert "\r" not in out.err
 
 
