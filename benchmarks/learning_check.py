@@ -1,21 +1,20 @@
-"""Does training learn? A short run, then its aircraft vs the zero-action controller.
+"""Does training learn to fly? A run from scratch, then its aircraft vs the UIC on the same trials.
 
-Trains a short run with ``train.py`` (default: ``experiment=fast train.n_iter=150``, RARL, ~4 min
-of training on 2 cores; pass
-other Hydra overrides after ``--``), then evaluates its final aircraft policy and the zero-action
-controller (reference inputs delta_cmd_ref only) on the same ``--trials`` trials under
-stochastic uncertainty with full disturbances (common random numbers), and prints both mean
-path errors, failure rates and the verdict.
+Trains a run with ``train.py`` (default: ``experiment=quick``, the quick recipe: RARL, about
+10 min of training on 2 cores; pass other Hydra overrides after ``--``), then flies its final
+deterministic aircraft policy, the switched UIC baseline and the zero-action controller on the
+same ``--trials`` trials (stochastic uncertainty, full disturbances, common random numbers) and
+prints, per controller, the raw MPE and MaxPE (means over trials, each trial over the steps it
+flew), the failure rate (trials that ended early) and the full-episode MPE (an early end counts
+the 50 m termination threshold for the rest of the nominal episode).
 
-The zero-action controller departs within a few seconds (about 90 of ~1000 steps), so its raw
-MPE is an average over a short, still-close-to-the-path life and rewards failing early. The
-bar therefore uses the *full-episode* MPE: a trial that terminates early counts the termination
-threshold (``env.termination.max_path_error``, 50 m) for each of its remaining nominal steps.
-The trained policy passes when its mean full-episode MPE is clearly (``--margin``, default 25 %)
-below the zero-action controller's. Raw MPE and failure rates are printed too.
+Target T1 (docs/learning.md): at most 10 min of training (``train_s``), MPE <= 3.0 m,
+MaxPE <= 8 m, failures <= 2 % and an MPE below the UIC's on the same trials. The exit code is 0
+when all hold, 1 otherwise; the figures are printed either way (``--json`` for a machine-
+readable line).
 
 Usage:
-    python benchmarks/learning_check.py [--run-dir DIR] [--trials 200] [--json] [-- overrides]
+    python benchmarks/learning_check.py [--run-dir DIR] [--trials 300] [--json] [-- overrides]
     python benchmarks/learning_check.py --run-dir outputs/rarl/ --skip-train   # evaluate only
 """
 
@@ -32,9 +31,24 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+#: T1 of docs/learning.md.
+TARGETS = {"train_s": 600.0, "mpe_mean": 3.0, "maxpe_mean": 8.0, "failure_rate": 0.02}
 
 
-def evaluate(run_dir: Path, trials: int, seed: int) -> dict[str, dict[str, float]]:
+def summarise(res: dict[str, np.ndarray], limit: float) -> dict[str, float]:
+    steps, nominal = res["steps"].astype(float), res["nominal_steps"].astype(float)
+    full = (res["mpe"] * steps + limit * np.maximum(nominal - steps, 0.0)) / nominal
+    return {"mpe_mean": float(np.mean(res["mpe"])),
+            "maxpe_mean": float(np.mean(res["maxpe"])),
+            "failure_rate": float(np.mean(res["failed"])),
+            "full_mpe_mean": float(np.mean(full)),
+            "mpe_median": float(np.median(res["mpe"])),
+            "maxpe_p95": float(np.percentile(res["maxpe"], 95)),
+            "steps_mean": float(np.mean(steps))}
+
+
+def evaluate(run_dir: Path, trials: int, seed: int, uic: bool = True
+             ) -> dict[str, dict[str, float]]:
     import torch
 
     from cz150_marl.evaluation.policies import ZeroPolicy, load_group_policy, load_run_config
@@ -42,59 +56,81 @@ def evaluate(run_dir: Path, trials: int, seed: int) -> dict[str, dict[str, float
 
     torch.set_num_threads(1)
     cfg = load_run_config(run_dir)
-    policy, iteration, path = load_group_policy(run_dir, "final", "aircraft", cfg=cfg)
+    policy, iteration, _ = load_group_policy(run_dir, "final", "aircraft", cfg=cfg)
     core = make_core(cfg.env, "stochastic", cfg.aircraft)
     seeds = trial_seeds(trials, seed)
+    batch = min(trials, 500)
     limit = cfg.env.termination.max_path_error
-    out = {}
-    for name, pol in (("trained", policy), ("zero", ZeroPolicy())):
-        res = run_trials(core, pol, seeds, batch_size=min(trials, 500))
-        steps, nominal = res["steps"].astype(float), res["nominal_steps"].astype(float)
-        full = (res["mpe"] * steps + limit * np.maximum(nominal - steps, 0.0)) / nominal
-        out[name] = {"full_mpe_mean": float(np.mean(full)),
-                     "mpe_mean": float(np.mean(res["mpe"])),
-                     "maxpe_mean": float(np.mean(res["maxpe"])),
-                     "failure_rate": float(np.mean(res["failed"])),
-                     "steps_mean": float(np.mean(steps))}
+    controllers = {"trained": policy, "zero": ZeroPolicy()}
+    if uic:
+        from cz150_marl.baselines.uic import load_uic_policy
+
+        controllers["uic"] = load_uic_policy(None, num_envs=batch, config=core.cfg,
+                                             aircraft=cfg.aircraft)
+    out = {name: summarise(run_trials(core, pol, seeds, batch_size=batch), limit)
+           for name, pol in controllers.items()}
     out["trained"]["iteration"] = iteration
     return out
+
+
+def verdict(summary: dict) -> dict[str, bool]:
+    tr = summary["trained"]
+    checks = {f"{k} <= {v}": (summary["train_s"] if k == "train_s" else tr[k]) <= v
+              for k, v in TARGETS.items()}
+    if "uic" in summary:
+        checks["mpe below the UIC's"] = tr["mpe_mean"] < summary["uic"]["mpe_mean"]
+    return checks
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run-dir", type=Path, default=None, help="run directory (default: temp)")
     ap.add_argument("--skip-train", action="store_true", help="evaluate --run-dir as it is")
-    ap.add_argument("--trials", type=int, default=200)
+    ap.add_argument("--trials", type=int, default=300)
     ap.add_argument("--seed", type=int, default=10_000, help="first trial seed")
-    ap.add_argument("--margin", type=float, default=0.25, help="required relative improvement")
+    ap.add_argument("--no-uic", action="store_true", help="skip the UIC baseline")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for train.py")
     args = ap.parse_args()
-    overrides = args.overrides or ["experiment=fast", "train.n_iter=150"]
+    overrides = args.overrides or ["experiment=quick"]
     run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix="learning_check_"))
     t0 = time.perf_counter()
     if not args.skip_train:
         subprocess.run([sys.executable, str(REPO / "train.py"), *overrides,
                         f"hydra.run.dir={run_dir}"], cwd=REPO, check=True)
-    train_s = time.perf_counter() - t0
-    res = evaluate(run_dir, args.trials, args.seed)
-    tr, zero = res["trained"], res["zero"]
-    ok = tr["full_mpe_mean"] < (1.0 - args.margin) * zero["full_mpe_mean"]
-    if args.skip_train:
-        overrides = ["(not trained here)"]
+        train_s = time.perf_counter() - t0
+    else:
+        overrides, train_s = ["(not trained here)"], float("nan")
+        metrics = run_dir / "metrics.csv"
+        if metrics.exists():  # the run's own wall time: collection + updates + evaluations
+            import csv
+
+            with open(metrics, newline="") as fh:
+                rows = list(csv.DictReader(fh))
+            train_s = sum(float(v) for r in rows for k, v in r.items()
+                          if k.startswith("time/") and k.endswith("_s") and v not in ("", "nan"))
+    res = evaluate(run_dir, args.trials, args.seed, uic=not args.no_uic)
     summary = {"run_dir": str(run_dir), "overrides": overrides, "train_s": round(train_s, 1),
-               "trials": args.trials, "trained": tr, "zero": zero, "passed": ok}
+               "trials": args.trials, **res}
+    checks = verdict(summary)
+    summary["checks"] = checks
+    summary["passed"] = all(checks.values())
     if args.json:
         print(json.dumps(summary))
     else:
         print(f"run {run_dir} ({' '.join(overrides)}), trained in {train_s:.0f} s")
-        print(f"stochastic uncertainty, {args.trials} trials (common random numbers):")
-        for name, r in res.items():
-            print(f"  {name:8s} full-episode MPE {r['full_mpe_mean']:6.2f} m   raw MPE "
-                  f"{r['mpe_mean']:6.2f} m   MaxPE {r['maxpe_mean']:6.2f} m   failures "
-                  f"{100 * r['failure_rate']:5.1f} %   steps flown {r['steps_mean']:6.0f}")
-        print("PASS" if ok else "FAIL", f"(needs trained < {1 - args.margin:.2f} x zero)")
-    sys.exit(0 if ok else 1)
+        print(f"stochastic uncertainty, full disturbances, {args.trials} trials "
+              "(common random numbers):")
+        for name in ("trained", "uic", "zero"):
+            if name in res:
+                r = res[name]
+                print(f"  {name:8s} MPE {r['mpe_mean']:6.2f} m   MaxPE {r['maxpe_mean']:6.2f} m   "
+                      f"failures {100 * r['failure_rate']:5.1f} %   full-episode MPE "
+                      f"{r['full_mpe_mean']:6.2f} m   steps flown {r['steps_mean']:6.0f}")
+        for name, ok in checks.items():
+            print(f"  {'ok  ' if ok else 'FAIL'} {name}")
+        print("PASS" if summary["passed"] else "FAIL", "(target T1, docs/learning.md)")
+    sys.exit(0 if summary["passed"] else 1)
 
 
 if __name__ == "__main__":
