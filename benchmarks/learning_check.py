@@ -108,7 +108,9 @@ def main() -> None:
             with open(metrics, newline="") as fh:
                 rows = list(csv.DictReader(fh))
             train_s = sum(float(v) for r in rows for k, v in r.items()
-                          if k.startswith("time/") and k.endswith("_s") and v not in ("", "nan"))
+                          if k.startswith("time/") and k.endswith(("collect_s", "update_s",
+                                                                   "eval_s"))
+                          and v not in ("", "nan"))
     res = evaluate(run_dir, args.trials, args.seed, uic=not args.no_uic)
     summary = {"run_dir": str(run_dir), "overrides": overrides, "train_s": round(train_s, 1),
                "trials": args.trials, **res}
