@@ -55,7 +55,7 @@ def test_checkpoint_and_policy_file_give_the_same_policy(run_dir):
     a = E.load_run(run_dir)  # policies/aircraft.pt
     b = E.load_run(run_dir, "checkpoints/last.pt")
     assert a.checkpoint.name == "aircraft.pt" and b.checkpoint.name == "last.pt"
-    x = torch.randn(16, 27).clamp(-1, 1)
+    x = torch.randn(16, 30).clamp(-1, 1)
     with torch.no_grad():
         assert torch.equal(a.aircraft.mean(x), b.aircraft.mean(x))
     assert b.adversary is not None and a.config_hash == b.config_hash

@@ -68,7 +68,8 @@ def test_channel_is_the_ground_velocity_error_in_the_path_frame(pattern: int) ->
     want = torch.stack((c * offset[:, 0] + s * offset[:, 1], -s * offset[:, 0] + c * offset[:, 1],
                         offset[:, 2]), dim=-1)
     torch.testing.assert_close(obs["ground_velocity_error"], want)
-    torch.testing.assert_close(obs["aircraft"][:, 27:], want / 10.0)
+    torch.testing.assert_close(obs["aircraft"][:, 27:],
+                               (want / core.ground_velocity_scale).clamp(-1.0, 1.0))
 
 
 def test_gps_noise_has_the_configured_spread() -> None:

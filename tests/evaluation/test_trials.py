@@ -90,7 +90,7 @@ def test_cycle_patterns_and_truncation_lengths():
 def test_load_run_policies_and_checkpoints(smoke_run):
     c = controller_from_run(smoke_run)
     assert (c.method, c.kind, c.n_iter, c.seed) == ("Adversarial", "rl", 2, 0)
-    obs = torch.rand(5, 27) * 2 - 1
+    obs = torch.rand(5, 30) * 2 - 1
     final = c.factory(5, None, None, "cpu")(obs)
     for ck in ("last", "iter_0002", "2"):
         other = controller_from_run(smoke_run, ck).factory(5, None, None, "cpu")(obs)

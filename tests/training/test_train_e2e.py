@@ -42,7 +42,7 @@ def test_smoke_rarl_outputs(smoke_run: Path) -> None:
     assert (smoke_run / "checkpoints" / "iter_0002.pt").exists()
     assert any((smoke_run / "tb").iterdir())
     pol = load_policy(smoke_run / "policies" / "aircraft.pt")
-    act = pol(torch.zeros(5, 27))
+    act = pol(torch.zeros(5, 30))  # 27 paper channels + GPS ground velocity
     assert act.shape == (5, 4) and torch.isfinite(act).all()
     assert load_policy(smoke_run / "policies" / "adversary.pt")(torch.zeros(2, 19)).shape == (2, 6)
     # no temporary files left behind by the atomic writes
