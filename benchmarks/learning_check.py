@@ -47,8 +47,8 @@ def summarise(res: dict[str, np.ndarray], limit: float) -> dict[str, float]:
             "steps_mean": float(np.mean(steps))}
 
 
-def evaluate(run_dir: Path, trials: int, seed: int, uic: bool = True
-             ) -> dict[str, dict[str, float]]:
+def evaluate(run_dir: Path, trials: int, seed: int, uic: bool = True,
+             checkpoint: str = "final") -> dict[str, dict[str, float]]:
     import torch
 
     from cz150_marl.evaluation.policies import ZeroPolicy, load_group_policy, load_run_config
@@ -56,7 +56,7 @@ def evaluate(run_dir: Path, trials: int, seed: int, uic: bool = True
 
     torch.set_num_threads(1)
     cfg = load_run_config(run_dir)
-    policy, iteration, _ = load_group_policy(run_dir, "final", "aircraft", cfg=cfg)
+    policy, iteration, _ = load_group_policy(run_dir, checkpoint, "aircraft", cfg=cfg)
     core = make_core(cfg.env, "stochastic", cfg.aircraft)
     seeds = trial_seeds(trials, seed)
     batch = min(trials, 500)
@@ -89,6 +89,8 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=300)
     ap.add_argument("--seed", type=int, default=10_000, help="first trial seed")
     ap.add_argument("--no-uic", action="store_true", help="skip the UIC baseline")
+    ap.add_argument("--checkpoint", default="final",
+                    help="weights to fly: final | last | iter_XXXX | <file> (with --skip-train)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for train.py")
     args = ap.parse_args()
@@ -111,7 +113,8 @@ def main() -> None:
                           if k.startswith("time/") and k.endswith(("collect_s", "update_s",
                                                                    "eval_s"))
                           and v not in ("", "nan"))
-    res = evaluate(run_dir, args.trials, args.seed, uic=not args.no_uic)
+    res = evaluate(run_dir, args.trials, args.seed, uic=not args.no_uic,
+                   checkpoint=args.checkpoint)
     summary = {"run_dir": str(run_dir), "overrides": overrides, "train_s": round(train_s, 1),
                "trials": args.trials, **res}
     checks = verdict(summary)
