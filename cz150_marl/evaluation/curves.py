@@ -24,7 +24,7 @@ import numpy as np
 
 from cz150_marl.evaluation.policies import METHOD_LABELS, discover_runs, load_run_config
 
-__all__ = ["Curve", "load_curve", "load_curves", "learning_curve_figure", "main"]
+__all__ = ["Curve", "load_curve", "load_curves", "mean_curve", "learning_curve_figure", "main"]
 
 #: (column, axis label) of the panels.
 PANELS = (("eval/mpe", "MPE (m)"), ("eval/maxpe", "MaxPE (m)"),
@@ -75,6 +75,17 @@ def load_curves(paths: Iterable[str | Path]) -> list[Curve]:
     return curves
 
 
+def mean_curve(curves: Sequence[Curve], key: str) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of ``key`` over runs on a common sample grid: the evaluation points of the run with
+    the fewest, up to where every run has data, each run linearly interpolated there (runs may
+    log their learning curve at different intervals)."""
+    end = min(c.samples[-1] for c in curves)
+    sparse = min(curves, key=lambda c: len(c.samples))
+    grid = sparse.samples[sparse.samples <= end]
+    vals = [np.interp(grid, c.samples, c.values[key]) for c in curves]
+    return grid, np.mean(vals, axis=0)
+
+
 def learning_curve_figure(curves: Sequence[Curve], path: str | Path,
                           title: str = "Learning curves (fixed evaluation trials, stochastic)"
                           ) -> Path:
@@ -94,14 +105,12 @@ def learning_curve_figure(curves: Sequence[Curve], path: str | Path,
             colour = colours[i % len(colours)]
             for c in mine:
                 ax.plot(c.samples / 1e6, c.values[key], color=colour, alpha=0.3, lw=0.8)
-            n = min(len(c.samples) for c in mine)
-            mean = np.mean([c.values[key][:n] for c in mine], axis=0)
-            ax.plot(mine[0].samples[:n] / 1e6, mean, color=colour, lw=2,
+            grid, mean = mean_curve(mine, key)
+            ax.plot(grid / 1e6, mean, color=colour, lw=2,
                     label=f"{label} ({len(mine)} run{'s' if len(mine) > 1 else ''})")
         ax.set_xlabel("aircraft samples (M)")
         ax.set_ylabel(ylabel)
-        if key != "eval/failure_rate":
-            ax.set_yscale("log")
+        ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
@@ -117,7 +126,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("paths", nargs="+", help="run directories or folders of runs")
     ap.add_argument("--out", type=Path, default=Path("learning_curves.png"))
     args = ap.parse_args(argv)
-    curves = load_curves(args.paths)
+    try:
+        curves = load_curves(args.paths)
+    except ValueError as exc:  # a path that does not exist or holds no run
+        print(f"error: {exc}")
+        return 2
     if not curves:
         print("no run with eval/* rows found below", " ".join(args.paths))
         return 1

@@ -102,3 +102,16 @@ def test_accumulator_matches_functional_metrics():
             assert res[key][i] == pytest.approx(v, rel=1e-9, abs=1e-12), key
     acc.reset(torch.tensor([True, False, False]))
     assert acc.steps[0] == 0 and acc.steps[1] == 25
+
+
+def test_mean_curve_interpolates_runs_logged_at_different_intervals() -> None:
+    from pathlib import Path
+
+    from cz150_marl.evaluation.curves import Curve, mean_curve
+
+    a = Curve("x", Path("a"), np.array([1.0, 2.0, 3.0, 4.0]),
+              {"eval/mpe": np.array([4.0, 3.0, 2.0, 1.0])})
+    b = Curve("x", Path("b"), np.array([2.0, 4.0]), {"eval/mpe": np.array([2.0, 0.0])})
+    grid, mean = mean_curve([a, b], "eval/mpe")
+    np.testing.assert_allclose(grid, [2.0, 4.0])
+    np.testing.assert_allclose(mean, [2.5, 0.5])

@@ -135,3 +135,16 @@ def test_invalid_config_names_the_key(tmp_path: Path, override: str, key: str) -
     proc = run_train("experiment=smoke", override, f"hydra.run.dir={tmp_path}", check=False)
     assert proc.returncode != 0
     assert key in proc.stderr + proc.stdout
+
+
+def test_learning_curve_columns_and_figure(smoke_run: Path, tmp_path: Path) -> None:
+    """The smoke run logs its learning-curve point at the end; the curves CLI draws it."""
+    from cz150_marl.evaluation import curves
+
+    rows = read_metrics(smoke_run)
+    assert {"eval/mpe", "eval/maxpe", "eval/failure_rate", "eval/full_mpe"} <= set(rows[0])
+    assert float(rows[-1]["eval/full_mpe"]) > 0.0
+    out = tmp_path / "curves.png"
+    assert curves.main([str(smoke_run), "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    assert curves.main([str(tmp_path / "nothing_here"), "--out", str(out)]) == 2
