@@ -78,7 +78,8 @@ def load_curves(paths: Iterable[str | Path]) -> list[Curve]:
 def mean_curve(curves: Sequence[Curve], key: str) -> tuple[np.ndarray, np.ndarray]:
     """Mean of ``key`` over runs on a common sample grid: the evaluation points of the run with
     the fewest, up to where every run has data, each run linearly interpolated there (runs may
-    log their learning curve at different intervals)."""
+    log their learning curve at different intervals).
+    """
     end = min(c.samples[-1] for c in curves)
     sparse = min(curves, key=lambda c: len(c.samples))
     grid = sparse.samples[sparse.samples <= end]
