@@ -1,4 +1,4 @@
-# PPO recipe of this project (docs/learning.md): Table III plus two departures.
+# PPO recipe of this project (docs/learning.md): Table III with gamma 0.995.
 # Mirrors cz150_marl.training.config.PPOConfig. ppo=paper is Table III exactly.
 lr: 3.0e-4              # Adam learning rate
 adam_eps: 1.0e-5        # SB3's Adam epsilon
@@ -12,6 +12,6 @@ ent_coef: 0.0           # entropy coefficient
 vf_coef: 0.5            # value loss coefficient (MSE)
 max_grad_norm: 0.5      # gradient clipping
 normalize_advantage: true   # per minibatch, as SB3
-separate_grad_clip: true    # departure: actor and critic gradients clipped separately
+separate_grad_clip: false   # one global norm (SB3); true clips actor and critic separately
 hidden: [64, 64]        # actor and critic MLPs, tanh
 log_std_init: 0.0       # initial log std (SB3 default)

@@ -40,8 +40,8 @@ class PPOConfig:
         normalize_advantage: per-minibatch advantage normalisation (SB3 default).
         separate_grad_clip: clip the actor's and the critic's gradients to ``max_grad_norm``
             each, instead of one global norm over both (SB3). With one norm the critic's
-            gradient (30-190 early in training) dominates, and the actor's step shrinks with it
-            (docs/learning.md).
+            gradient dominates; measured, clipping them separately did not help (docs/learning.md),
+            so the default is SB3's one norm.
         hidden: hidden widths of every actor and critic MLP. log_std_init: initial log std.
 
     The defaults are the training recipe of this project (docs/learning.md); ``ppo=paper``
@@ -60,7 +60,7 @@ class PPOConfig:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     normalize_advantage: bool = True
-    separate_grad_clip: bool = True
+    separate_grad_clip: bool = False
     hidden: tuple[int, ...] = (64, 64)
     log_std_init: float = 0.0
 
