@@ -415,6 +415,10 @@ class GameCore:
         """
         return bool(getattr(policy, "clip_action", True))
 
+    def _stochastic_action(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The stochastic mode's Delta_C action (B, 6): i.i.d. uniform on [-1, 1], seeded."""
+        return 2.0 * rng.uniform(state["key"], state["t"], rng.CH_STOCHASTIC, 6, self.dtype) - 1.0
+
     def _step(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
               adversary_action: torch.Tensor | None = None, clip_action: bool = True,
               adversary_mask: torch.Tensor | None = None
@@ -449,12 +453,10 @@ class GameCore:
                 raise ValueError("uncertainty='adversarial' needs an adversary action (B, 6)")
             b_act = adversary_action
             if adversary_mask is not None:
-                draw = 2.0 * rng.uniform(state["key"], state["t"], rng.CH_STOCHASTIC, 6,
-                                         self.dtype) - 1.0
-                b_act = torch.where(adversary_mask.unsqueeze(-1), b_act, draw)
+                b_act = torch.where(adversary_mask.unsqueeze(-1), b_act,
+                                    self._stochastic_action(state))
         elif mode == "stochastic":
-            b_act = 2.0 * rng.uniform(state["key"], state["t"], rng.CH_STOCHASTIC, 6,
-                                      self.dtype) - 1.0
+            b_act = self._stochastic_action(state)
         else:
             b_act = torch.zeros_like(state["delta_c"])
         delta_c = self.process.step(state["delta_c"], b_act)

@@ -43,13 +43,10 @@ def _batch(n: int, g: torch.Generator) -> list[torch.Tensor]:
     return out
 
 
-def test_compiled_update_step_matches_eager() -> None:
-    loss_e, optim_e, params_e = _setup(0)
-    loss_c, optim_c, params_c = _setup(0)
-    eager = eager_update_step(loss_e, optim_e, "aircraft", 0.5)
-    compiled = compiled_update_step(loss_c, optim_c, "aircraft", 0.5)
+def _assert_same_steps(eager, compiled, params_e, params_c, n: int) -> None:
+    """n minibatch steps of both variants give the same outputs and parameters."""
     g = torch.Generator().manual_seed(1)
-    for _ in range(4):
+    for _ in range(n):
         mb = _batch(64, g)
         out_e = eager(*mb)
         out_c = compiled(*[t.clone() for t in mb])
@@ -57,6 +54,14 @@ def test_compiled_update_step_matches_eager() -> None:
             torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
         for p, q in zip(params_c, params_e, strict=True):
             torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
+
+
+def test_compiled_update_step_matches_eager() -> None:
+    loss_e, optim_e, params_e = _setup(0)
+    loss_c, optim_c, params_c = _setup(0)
+    eager = eager_update_step(loss_e, optim_e, "aircraft", 0.5)
+    compiled = compiled_update_step(loss_c, optim_c, "aircraft", 0.5)
+    _assert_same_steps(eager, compiled, params_e, params_c, 4)
     # the optimizer state is Adam's own: identical layout and values
     for p, q in zip(params_c, params_e, strict=True):
         sc, se = optim_c.state[p], optim_e.state[q]
@@ -85,15 +90,7 @@ def test_compiled_split_clip_matches_eager_split_clip() -> None:
     split = N_ACTOR  # the actor's parameters come first in the optimizer
     eager = eager_update_step(loss_e, optim_e, "aircraft", 0.5, split)
     compiled = compiled_update_step(loss_c, optim_c, "aircraft", 0.5, split)
-    g = torch.Generator().manual_seed(1)
-    for _ in range(3):
-        mb = _batch(64, g)
-        out_e = eager(*mb)
-        out_c = compiled(*[t.clone() for t in mb])
-        for a, b in zip(out_c, out_e, strict=True):
-            torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
-        for p, q in zip(params_c, params_e, strict=True):
-            torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
+    _assert_same_steps(eager, compiled, params_e, params_c, 3)
 
 
 def test_split_clip_parts_and_reported_norm() -> None:
