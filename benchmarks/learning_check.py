@@ -36,15 +36,16 @@ TARGETS = {"train_s": 600.0, "mpe_mean": 3.0, "maxpe_mean": 8.0, "failure_rate":
 
 
 def summarise(res: dict[str, np.ndarray], limit: float) -> dict[str, float]:
-    steps, nominal = res["steps"].astype(float), res["nominal_steps"].astype(float)
-    full = (res["mpe"] * steps + limit * np.maximum(nominal - steps, 0.0)) / nominal
+    from cz150_marl.evaluation.metrics import full_episode_mpe
+
+    full = full_episode_mpe(res, limit)
     return {"mpe_mean": float(np.mean(res["mpe"])),
             "maxpe_mean": float(np.mean(res["maxpe"])),
             "failure_rate": float(np.mean(res["failed"])),
             "full_mpe_mean": float(np.mean(full)),
             "mpe_median": float(np.median(res["mpe"])),
             "maxpe_p95": float(np.percentile(res["maxpe"], 95)),
-            "steps_mean": float(np.mean(steps))}
+            "steps_mean": float(np.mean(res["steps"]))}
 
 
 def evaluate(run_dir: Path, trials: int, seed: int, uic: bool = True,

@@ -30,8 +30,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
@@ -130,7 +128,6 @@ def main() -> None:
         print(f"  {name:5s} MPE {r['mpe_mean']:6.2f} m  MaxPE {r['maxpe_mean']:6.2f} m  failures "
               f"{100 * r['failure_rate']:5.1f} %  full-episode MPE {r['full_mpe_mean']:6.2f} m  "
               f"(trained in {r['train_s']:.0f} s)")
-    _ = np  # numpy is used by learning_check.summarise
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-__all__ = ["CHANNELS", "METRIC_COLUMNS", "mean_path_error", "max_path_error",
+__all__ = ["CHANNELS", "METRIC_COLUMNS", "full_episode_mpe", "mean_path_error", "max_path_error",
            "control_effort", "saturation_share", "trial_metrics", "TrialAccumulator"]
 
 #: Aircraft command channels, in delta_cmd order.
@@ -31,6 +31,15 @@ CHANNELS = ("dE", "dA", "dR", "dT")
 #: Per-trial metric columns, in the order of the raw results table.
 METRIC_COLUMNS = ("steps", "failed", "mpe", "maxpe", "effort", "effort_per_step",
                   *(f"sat_{c}" for c in CHANNELS), "sat_any", "return")
+
+
+def full_episode_mpe(res: dict[str, np.ndarray], limit: float) -> np.ndarray:
+    """Per-trial MPE over the nominal episode: a trial that ended early counts ``limit`` (the
+    termination threshold, m) for each nominal step it did not fly (``res`` as run_trials
+    returns it: ``mpe``, ``steps``, ``nominal_steps``).
+    """
+    steps, nominal = res["steps"].astype(float), res["nominal_steps"].astype(float)
+    return (res["mpe"] * steps + limit * np.maximum(nominal - steps, 0.0)) / nominal
 
 
 def _errors(path_error: Sequence[float] | np.ndarray) -> np.ndarray:

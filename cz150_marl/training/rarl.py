@@ -259,6 +259,7 @@ class Trainer:
         """
         if "aircraft" not in self.groups:
             return {}
+        from cz150_marl.evaluation.metrics import full_episode_mpe
         from cz150_marl.evaluation.trials import make_core, run_trials, trial_patterns, trial_seeds
 
         cfg = self.cfg
@@ -270,9 +271,7 @@ class Trainer:
         policy = DeterministicPolicy(net)
         res = run_trials(core, policy, trial_seeds(n, EVAL_BASE_SEED),
                          patterns=trial_patterns(core, n, "cycle"), batch_size=n)
-        steps, nominal = res["steps"].astype(float), res["nominal_steps"].astype(float)
-        limit = cfg.env.termination.max_path_error
-        full = (res["mpe"] * steps + limit * (nominal - steps).clip(min=0.0)) / nominal
+        full = full_episode_mpe(res, cfg.env.termination.max_path_error)
         return {"eval/mpe": float(res["mpe"].mean()), "eval/maxpe": float(res["maxpe"].mean()),
                 "eval/failure_rate": float(res["failed"].mean()),
                 "eval/full_mpe": float(full.mean())}
