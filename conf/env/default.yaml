@@ -39,6 +39,7 @@ reward:                   # paper III-D
   k3: 0.05                # log control-margin barrier
   k4: 0.2                 # command-rate penalty (commands normalised per channel)
   margin_eps: 1.0e-6
+  termination_penalty: 0.0   # subtracted on an early end (failure); 0 = paper (docs/learning.md)
 termination:              # SPEC 7
   max_path_error: 50.0    # m
   min_airspeed: 8.0       # m/s

@@ -57,6 +57,6 @@ ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + (
 )
 #: Named reward terms (summed into the aircraft reward; the adversary gets the negative).
 REWARD_TERMS = ("tracking_rates", "tracking_attitude", "tracking_position", "tracking_airspeed",
-                "margin", "rate")
+                "margin", "rate", "termination")
 KAPPA_SCALE = 0.02
 GAMMA_SCALE = 0.21

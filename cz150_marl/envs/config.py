@@ -29,6 +29,10 @@ class RewardConfig:
         k3: weight of the log control-margin barrier. k4: weight of the command-rate penalty
             (on commands normalised per channel by the half-width of the limit box).
         margin_eps: the 1e-6 inside log(m + eps).
+        termination_penalty: subtracted from the reward of the step that ends an episode early
+            (a failure); 0 in the paper, an option of this project (docs/learning.md): with
+            the margin and rate penalties a step's reward can be negative, and then an early
+            end is not a loss to the aircraft.
     """
 
     k1_rates: float = 0.1
@@ -42,6 +46,7 @@ class RewardConfig:
     k3: float = 0.05
     k4: float = 0.2
     margin_eps: float = 1e-6
+    termination_penalty: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ vehicle moves to s_{k+1}; reward r_k uses the true errors at k+1 and delta_cmd_k
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import torch
@@ -69,11 +70,29 @@ __all__ = [
     "aircraft_obs_names",
     "ADVERSARY_OBS_NAMES",
     "REWARD_TERMS",
+    "INFO_KEYS",
+    "info_from_out",
 ]
 
 def _wrap(angle: torch.Tensor) -> torch.Tensor:
     """Wrap to [-pi, pi)."""
     return torch.remainder(angle + math.pi, 2.0 * math.pi) - math.pi
+
+
+#: Telemetry of a step (the PettingZoo ``infos``, the TorchRL (group, "info") entries):
+#: name -> per-env shape.
+INFO_KEYS: dict[str, tuple[int, ...]] = {
+    "path_error": (),
+    **{f"reward_{n}": () for n in REWARD_TERMS},
+    "delta_c": (6,),
+    "cmd": (4,),
+    "saturated": (4,),
+}
+
+def info_from_out(out: Mapping[str, torch.Tensor], dtype: torch.dtype,
+                  keys: Sequence[str] = tuple(INFO_KEYS)) -> dict[str, torch.Tensor]:
+    """Collect the ``keys`` (default all ``INFO_KEYS``) of a core step output as float tensors."""
+    return {k: out[k].to(dtype) for k in keys}
 
 
 class GameCore:
@@ -486,7 +505,6 @@ class GameCore:
             "rate": -rc.k4 * (((cmd - state["cmd_prev"]) / self.cmd_half) ** 2).sum(-1),
         }
         terms = {k: torch.nan_to_num(v, 0.0, 0.0, 0.0) for k, v in terms.items()}
-        reward = sum(terms.values())
         # ---- termination (SPEC 7) and truncation
         obs = self.observe(new)
         tc = self.cfg.termination
@@ -501,6 +519,8 @@ class GameCore:
             | (euler[:, 1].abs() > self._max_pitch)
         )
         truncated = (t_next >= self.n_steps[state["pattern"]]) & ~terminated
+        terms["termination"] = -rc.termination_penalty * terminated.to(x_next.dtype)
+        reward = sum(terms.values())
         out = dict(obs)
         out.update({
             "path_error": torch.nan_to_num(obs["path_error"], 1e6, 1e6, 1e6),

@@ -33,28 +33,12 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from cz150_marl.aircraft import AircraftParams
-from cz150_marl.envs.channels import REWARD_TERMS
 from cz150_marl.envs.config import EnvConfig
-from cz150_marl.envs.core import GameCore
+from cz150_marl.envs.core import INFO_KEYS, GameCore, info_from_out
 
 __all__ = ["Cz150TorchRLEnv", "make_torchrl_env", "INFO_KEYS", "FixedPolicy"]
 
-#: Telemetry returned under (group, "info"): name -> per-env shape.
-INFO_KEYS: dict[str, tuple[int, ...]] = {
-    "path_error": (),
-    **{f"reward_{n}": () for n in REWARD_TERMS},
-    "delta_c": (6,),
-    "cmd": (4,),
-    "saturated": (4,),
-}
-
 FixedPolicy = Callable[..., torch.Tensor]
-
-
-def info_from_out(out: Mapping[str, torch.Tensor], dtype: torch.dtype,
-                  keys: Sequence[str] = tuple(INFO_KEYS)) -> dict[str, torch.Tensor]:
-    """Collect the ``keys`` (default all ``INFO_KEYS``) of a core step output as float tensors."""
-    return {k: out[k].to(dtype) for k in keys}
 
 
 class Cz150TorchRLEnv(EnvBase):
