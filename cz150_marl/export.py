@@ -77,8 +77,9 @@ from cz150_marl.envs.channels import (
 from cz150_marl.envs.core import GameCore
 from cz150_marl.physics import state as S
 from cz150_marl.physics.actuators import command_limits, command_to_pwm
+from cz150_marl.runs import load_run_config, resolve_checkpoint
 from cz150_marl.training.checkpoint import load_file
-from cz150_marl.training.config import RunConfig, run_config_from_dict
+from cz150_marl.training.config import RunConfig
 from cz150_marl.training.models import GaussianPolicyNet, make_actor, policy_net
 
 __all__ = [
@@ -186,23 +187,6 @@ class RunPolicy:
     config_hash: str
 
 
-def load_run_config(run_dir: str | Path) -> RunConfig:
-    """The :class:`RunConfig` of a run directory (its ``config.yaml``); ExportError if unusable."""
-    run_dir = Path(run_dir)
-    path = run_dir / "config.yaml"
-    if not path.is_file():
-        raise ExportError(f"{path}: missing; is {run_dir} a train.py run directory?")
-    import yaml
-
-    try:
-        with open(path) as fh:
-            data = yaml.safe_load(fh)
-        return run_config_from_dict(data)
-    except Exception as exc:  # noqa: BLE001 - any parse / schema failure
-        raise ExportError(f"{path}: not a valid run configuration ({type(exc).__name__}: "
-                          f"{exc})") from exc
-
-
 def _check_config(path: Path, saved: dict[str, Any] | None, cfg: RunConfig) -> None:
     """The checkpoint's own config must match the run's where the policy's meaning depends."""
     if not saved:
@@ -268,22 +252,10 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
 
     """
     run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise ExportError(f"{run_dir}: no such run directory")
     cfg = load_run_config(run_dir)
     if "aircraft" not in cfg.trained_groups:
         raise ExportError(f"{run_dir}: train.mode={cfg.train.mode} trains no aircraft policy")
-    if checkpoint is None:
-        path = run_dir / "policies" / "aircraft.pt"
-        if not path.is_file():
-            path = run_dir / "checkpoints" / "last.pt"
-    else:
-        path = Path(checkpoint)
-        if not path.is_file() and not path.is_absolute():
-            for base in (run_dir, run_dir / "checkpoints", run_dir / "policies"):
-                if (base / path).is_file():
-                    path = base / path
-                    break
+    path = resolve_checkpoint(run_dir, checkpoint, "aircraft")
     blob = load_file(path)  # ValueError naming the file if missing / corrupt
     od, ad = len(aircraft_obs_names(cfg.env.observation)), S.COMMAND_DIM
     hidden = tuple(cfg.ppo.hidden)
@@ -447,8 +419,9 @@ class FlightPolicy(nn.Module):
 # ------------------------------------------------------------------------------ rollouts
 def make_core(cfg: RunConfig, uncertainty: str | None = None) -> GameCore:
     """The run's game on the CPU, uncompiled (optionally under another uncertainty mode)."""
-    env = cfg.env if uncertainty is None else cfg.env.replace(uncertainty=uncertainty)
-    return GameCore(env, cfg.aircraft, "cpu", compile=False)
+    from cz150_marl.evaluation.trials import make_core as condition_core
+
+    return condition_core(cfg.env, uncertainty or cfg.env.uncertainty, cfg.aircraft)
 
 
 def _act(net: GaussianPolicyNet | None, obs: torch.Tensor) -> torch.Tensor | None:

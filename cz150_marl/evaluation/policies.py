@@ -29,8 +29,9 @@ import torch
 
 from cz150_marl.aircraft import AircraftParams
 from cz150_marl.envs.config import EnvConfig
+from cz150_marl.runs import load_run_config, resolve_checkpoint
 from cz150_marl.training.checkpoint import load_file
-from cz150_marl.training.config import RunConfig, run_config_from_dict
+from cz150_marl.training.config import RunConfig
 from cz150_marl.training.models import DeterministicPolicy, load_policy, make_actor, policy_net
 
 __all__ = ["Controller", "ZeroPolicy", "METHOD_LABELS", "is_run_dir", "discover_runs",
@@ -129,37 +130,6 @@ def discover_runs(paths: Iterable[str | Path]) -> list[Path]:
         if p not in out:
             out.append(p)
     return out
-
-
-def load_run_config(run_dir: str | Path) -> RunConfig:
-    """The run's own resolved config (``config.yaml``) as a :class:`RunConfig`."""
-    from omegaconf import OmegaConf
-
-    path = Path(run_dir) / "config.yaml"
-    if not path.is_file():
-        raise ValueError(f"{path}: missing (not a training run directory)")
-    try:
-        data = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
-    except Exception as exc:  # noqa: BLE001 - any yaml error means an unreadable config
-        raise ValueError(f"{path}: unreadable config ({exc})") from exc
-    return run_config_from_dict(data)  # type: ignore[arg-type]
-
-
-def resolve_checkpoint(run_dir: str | Path, checkpoint: str | int, group: str) -> Path:
-    """The file that ``checkpoint`` names for ``group`` in a run (see the module docstring)."""
-    run = Path(run_dir)
-    c = str(checkpoint).strip()
-    if c in ("", "final"):
-        pol = run / "policies" / f"{group}.pt"
-        return pol if pol.is_file() else run / "checkpoints" / "last.pt"
-    if c == "last":
-        return run / "checkpoints" / "last.pt"
-    if c.isdigit():
-        return run / "checkpoints" / f"iter_{int(c):04d}.pt"
-    if c.startswith("iter_"):
-        return run / "checkpoints" / (c if c.endswith(".pt") else f"{c}.pt")
-    p = Path(c)
-    return p if p.is_absolute() or p.exists() else run / c
 
 
 def load_group_policy(run_dir: str | Path, checkpoint: str | int = "final",
