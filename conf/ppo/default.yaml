@@ -15,3 +15,4 @@ normalize_advantage: true   # per minibatch, as SB3
 separate_grad_clip: false   # one global norm (SB3); true clips actor and critic separately
 hidden: [64, 64]        # actor and critic MLPs, tanh
 log_std_init: 0.0       # initial log std (SB3 default)
+lr_schedule: constant    # constant | linear (lr * (1 - iteration / n_iter))

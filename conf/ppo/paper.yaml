@@ -14,3 +14,4 @@ normalize_advantage: true   # per minibatch, as SB3
 hidden: [64, 64]        # actor and critic MLPs, tanh
 log_std_init: 0.0       # state-independent log std
 separate_grad_clip: false   # one global gradient norm over actor and critic (SB3)
+lr_schedule: constant    # constant | linear (lr * (1 - iteration / n_iter))

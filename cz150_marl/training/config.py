@@ -26,6 +26,9 @@ TRAIN_MODES = {
 }
 
 
+LR_SCHEDULES = ("constant", "linear")
+
+
 @dataclass(frozen=True)
 class PPOConfig:
     """PPO hyperparameters (paper Table III; SB3 defaults where the paper relied on them).
@@ -43,6 +46,9 @@ class PPOConfig:
             gradient dominates; measured, clipping them separately did not help (docs/learning.md),
             so the default is SB3's one norm.
         hidden: hidden widths of every actor and critic MLP. log_std_init: initial log std.
+        lr_schedule: ``constant`` (the paper, SB3's default) or ``linear``: the learning rate
+            of iteration i is ``lr * (1 - i / train.n_iter)`` (SB3's linear schedule, per
+            iteration), an option of this project (docs/learning.md).
 
     The defaults are the training recipe of this project (docs/learning.md); ``ppo=paper``
     (``conf/ppo/paper.yaml``) is Table III with SB3's defaults.
@@ -63,6 +69,7 @@ class PPOConfig:
     separate_grad_clip: bool = False
     hidden: tuple[int, ...] = (64, 64)
     log_std_init: float = 0.0
+    lr_schedule: str = "constant"
 
 
 @dataclass(frozen=True)
@@ -165,6 +172,9 @@ class RunConfig:
                            ("ppo.max_grad_norm", p.max_grad_norm), ("ppo.adam_eps", p.adam_eps)):
             if value < 0:
                 raise ValueError(f"{key} must be non-negative, got {value!r}")
+        if p.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"ppo.lr_schedule must be one of {LR_SCHEDULES}, got "
+                             f"{p.lr_schedule!r}")
         if not p.hidden or any(h < 1 for h in p.hidden):
             raise ValueError(f"ppo.hidden must be a non-empty list of positive widths, "
                              f"got {p.hidden!r}")

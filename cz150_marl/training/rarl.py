@@ -123,6 +123,8 @@ class Trainer:
             self.gae[g] = gae
             params = list(self.actor[g].parameters()) + list(self.critic[g].parameters())
             self.optim[g] = torch.optim.Adam(params, lr=p.lr, eps=p.adam_eps)
+            if p.lr_schedule != "constant":  # a tensor the compiled update reads every call
+                self.optim[g].param_groups[0]["lr"] = torch.tensor(float(p.lr))
         self._update_step = {g: self._make_update_step(g) for g in self.groups}
         self.metrics_path = self.run_dir / "metrics.csv"
         self._tb = None
@@ -180,9 +182,26 @@ class Trainer:
         return make(self.loss[g], self.optim[g], g, self.cfg.ppo.max_grad_norm, split)
 
     # ---------------------------------------------------------------- updates
+    def learning_rate(self) -> float:
+        """The learning rate of the current iteration (``ppo.lr_schedule``)."""
+        p = self.cfg.ppo
+        if p.lr_schedule == "linear":
+            return p.lr * max(0.0, 1.0 - self.iteration / self.cfg.train.n_iter)
+        return p.lr
+
+    def _schedule_lr(self, g: str) -> None:
+        if self.cfg.ppo.lr_schedule == "constant":
+            return
+        grp = self.optim[g].param_groups[0]
+        if not isinstance(grp["lr"], torch.Tensor):  # e.g. after loading an older checkpoint
+            grp["lr"] = torch.tensor(float(grp["lr"]))
+            self._update_step[g] = self._make_update_step(g)
+        grp["lr"].fill_(self.learning_rate())
+
     def ppo_update(self, g: str, batch: TensorDictBase) -> dict[str, float]:
         """GAE then n_epochs x minibatches of ClipPPOLoss for group g only."""
         p = self.cfg.ppo
+        self._schedule_lr(g)
         with torch.no_grad():
             self.gae[g](batch)
         # Only what ClipPPOLoss reads: indexing the full rollout (next states, infos, the other
@@ -217,6 +236,7 @@ class Trainer:
             f"train/{g}/explained_variance": ev,
             f"train/{g}/entropy": entropy,
             f"train/{g}/std": float(log_std.exp().mean()),
+            f"train/{g}/lr": self.learning_rate(),
         }
 
     def rollout_stats(self, g: str, batch: TensorDictBase) -> dict[str, float]:

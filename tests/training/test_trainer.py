@@ -150,3 +150,37 @@ def test_eval_config_validation() -> None:
         RunConfig(train=TrainConfig(eval_every=-1))
     with pytest.raises(ValueError, match="train.eval_trials"):
         RunConfig(train=TrainConfig(eval_every=5, eval_trials=0))
+
+
+def _lr_config(schedule: str, compile_update: bool) -> RunConfig:
+    import dataclasses
+
+    cfg = tiny_config(mode="stochastic")
+    return dataclasses.replace(
+        cfg, train=dataclasses.replace(cfg.train, n_iter=4, compile_update=compile_update),
+        ppo=dataclasses.replace(cfg.ppo, lr=1e-3, lr_schedule=schedule))
+
+
+def test_linear_lr_schedule_anneals_and_compiled_equals_eager(tmp_path) -> None:
+    """ppo.lr_schedule=linear: lr * (1 - i / n_iter) at iteration i, logged, the compiled
+    update following it without recompiling per value (same weights as the eager update)."""
+    import pytest
+
+    runs = {}
+    for compiled in (False, True):
+        tr = Trainer(_lr_config("linear", compiled), tmp_path / f"c{compiled}")
+        seen = []
+        for i in range(3):
+            tr.iteration = i
+            batch = collect(tr)
+            seen.append(tr.ppo_update("aircraft", batch)["train/aircraft/lr"])
+            assert float(tr.optim["aircraft"].param_groups[0]["lr"]) == pytest.approx(seen[-1])
+        assert seen == pytest.approx([1e-3, 7.5e-4, 5e-4])
+        runs[compiled] = params(tr.actor["aircraft"])
+    for a, b in zip(runs[False], runs[True], strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)
+    const = Trainer(_lr_config("constant", False), tmp_path / "const")
+    const.iteration = 2
+    assert const.ppo_update("aircraft", collect(const))["train/aircraft/lr"] == 1e-3
+    with pytest.raises(ValueError, match="lr_schedule"):
+        _lr_config("cosine", False)

@@ -1,0 +1,3 @@
+"""Training: run config (config), the RARL trainer (rarl), PPO updates (update), networks
+(models) and checkpoint files (checkpoint).
+"""
