@@ -14,3 +14,10 @@ def _one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+@pytest.fixture(autouse=True)
+def _no_background_compiles(monkeypatch):
+    """Eager single / vector envs in the suite (``CZ150_AOT=0``): no test starts a background
+    compile or depends on what the user's cache holds. tests/envs/test_aot.py turns it on."""
+    monkeypatch.setenv("CZ150_AOT", "0")

@@ -3,8 +3,9 @@
 :mod:`.config` (typed settings) -> :mod:`.core` (batched pure game: reset / observe / step)
 -> :mod:`.pettingzoo_env` (PettingZoo ParallelEnv ``cz150_rarl_v1``, one env) and
 :mod:`.torchrl_env` (native batched TorchRL env); :mod:`.gym_env` (single-agent Gymnasium
-view, adversary fixed). :mod:`.render` draws flights (matplotlib,
-imported only when rendering).
+view, adversary fixed); :mod:`.vector` (batched Gymnasium and SB3 vector envs over the core);
+:mod:`.aot` (the ahead-of-time compiled step behind the single and vector envs).
+:mod:`.render` draws flights (matplotlib, imported only when rendering).
 
 The public names below are loaded lazily, so ``import cz150_marl.envs.core`` does not import
 PettingZoo, gymnasium or TorchRL.
@@ -25,6 +26,8 @@ __all__ = [
     "make_torchrl_env",
     "INFO_KEYS",
     "AircraftGymEnv",
+    "AircraftVectorEnv",
+    "make_sb3_vec_env",
 ]
 
 _WHERE = {
@@ -35,8 +38,10 @@ _WHERE = {
     "parallel_env": "pettingzoo_env",
     "Cz150TorchRLEnv": "torchrl_env",
     "make_torchrl_env": "torchrl_env",
-    "INFO_KEYS": "torchrl_env",
+    "INFO_KEYS": "core",
     "AircraftGymEnv": "gym_env",
+    "AircraftVectorEnv": "vector",
+    "make_sb3_vec_env": "vector",
 }
 
 

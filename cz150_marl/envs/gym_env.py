@@ -26,7 +26,10 @@ class AircraftGymEnv(gym.Env):
         adversary: fixed adversary, ``adversary(obs (19,) float32) -> (6,)`` action in [-1, 1];
             None = zero action (adversarial mode) or no adversary (other modes).
         **options: passed to :func:`cz150_marl.parallel_env` (EnvConfig fields, ``aircraft``,
-            ``render_mode``, ...).
+            ``render_mode``, ``fast`` (the AOT-compiled step, default on), ...).
+
+    For many envs at once use :class:`cz150_marl.envs.vector.AircraftVectorEnv` (Gymnasium) or
+    :func:`cz150_marl.envs.vector.make_sb3_vec_env` (SB3): one batched step for all of them.
 
     The observation ((30,), or (27,) with ``observation="paper"``), action (4,), reward and
     termination are the aircraft's of :class:`~cz150_marl.envs.pettingzoo_env.Cz150ParallelEnv`;

@@ -20,6 +20,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from cz150_marl.aircraft import AircraftParams
+from cz150_marl.envs.aot import AotStep
 from cz150_marl.envs.channels import (
     ADVERSARY_OBS_NAMES,
     GAMMA_SCALE,
@@ -30,8 +31,7 @@ from cz150_marl.envs.channels import (
     aircraft_obs_names,
 )
 from cz150_marl.envs.config import EnvConfig, env_config_from_dict
-from cz150_marl.envs.core import GameCore
-from cz150_marl.envs.torchrl_env import INFO_KEYS
+from cz150_marl.envs.core import INFO_KEYS, GameCore
 
 __all__ = ["Cz150ParallelEnv", "parallel_env", "space_tables", "ENV_NAME"]
 
@@ -173,7 +173,7 @@ class Cz150ParallelEnv(ParallelEnv):
     Rewards
     -------
     The aircraft reward (paper III-D, on true errors at step k+1 and the command of step k) is
-    the sum of six named terms, each also returned in ``infos`` as ``reward_<term>``:
+    the sum of seven named terms, each also returned in ``infos`` as ``reward_<term>``:
 
     =====================  ==============================================================
     term                   value
@@ -184,6 +184,8 @@ class Cz150ParallelEnv(ParallelEnv):
     ``tracking_airspeed``  k1 exp(-k2 abs(V_r - 21 m/s)), k1 = 0 (off, as in the paper)
     ``margin``             k3 sum_i log(m_i + 1e-6), k3 = 0.05
     ``rate``               -k4 sum_i ((cmd_k,i - cmd_k-1,i) / box half-width_i)^2, k4 = 0.2
+    ``termination``        -P on the step that ends the episode early, P = 0 (off, as in the
+                           paper; ``env.reward.termination_penalty``)
     =====================  ==============================================================
 
     The adversary receives exactly the negative of the aircraft reward (zero-sum).
@@ -215,16 +217,19 @@ class Cz150ParallelEnv(ParallelEnv):
 
     Arguments
     ---------
-    ``parallel_env(config=None, aircraft=None, render_mode=None, device="cpu",
-    compile_core=False, **options)``:
+    ``parallel_env(config=None, aircraft=None, render_mode=None, device="cpu", fast=True,
+    **options)``:
     ``options`` are :class:`~cz150_marl.envs.config.EnvConfig` fields (e.g.
     ``uncertainty="stochastic"``, ``disturbances={"wind": False}``), exclusive with
     ``config``; ``aircraft`` an :class:`~cz150_marl.aircraft.AircraftParams`;
     ``render_mode`` ``"rgb_array"`` (``render()`` returns an (H, W, 3) uint8 top view + 3D
     picture of the path flown so far against the reference) or ``"human"`` (a matplotlib
-    window redrawn every step); ``device`` the torch device of the simulation;
-    ``compile_core`` runs the batch-of-one core step through ``torch.compile`` (about 10x
-    faster per step once compiled; the first step pays the compile time).
+    window redrawn every step); ``device`` the torch device of the simulation; ``fast``
+    steps the core through its ahead-of-time compiled batch-of-one package
+    (:mod:`cz150_marl.envs.aot`: compiled once per configuration in a background process,
+    cached on disk, eager steps until it is ready; equal to the eager step to float32
+    rounding); ``fast=False`` (or ``CZ150_AOT=0``) steps the eager core only, bit for bit
+    the native env's sub-env.
 
     Version History
     ---------------
@@ -246,7 +251,7 @@ class Cz150ParallelEnv(ParallelEnv):
         aircraft: AircraftParams | None = None,
         render_mode: str | None = None,
         device: torch.device | str = "cpu",
-        compile_core: bool = False,
+        fast: bool = True,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} "
@@ -255,8 +260,9 @@ class Cz150ParallelEnv(ParallelEnv):
         self.params = aircraft or AircraftParams()
         self.device = torch.device(device)
         self.render_mode = render_mode
-        self.compile_core = bool(compile_core)
-        self.core = GameCore(self.cfg, self.params, device=self.device, compile=compile_core)
+        self.fast = bool(fast)
+        self.core = GameCore(self.cfg, self.params, device=self.device)
+        self._core_step = AotStep(self.core, 1, enabled=self.fast)
         self.possible_agents = list(self.core.agents)
         self.agents: list[str] = []
         self.observation_spaces = {
@@ -340,11 +346,12 @@ class Cz150ParallelEnv(ParallelEnv):
                 self._seed = int(np.random.SeedSequence().entropy % (2**31))
             self._episode += 1
         over = self._override(options or {})
-        self._state, out = self.core.fresh(
-            torch.tensor([self._seed], dtype=torch.long, device=self.device),
-            torch.tensor([self._episode], dtype=torch.long, device=self.device),
-            **over,
-        )
+        seed_t = torch.tensor([self._seed], dtype=torch.long, device=self.device)
+        episode_t = torch.tensor([self._episode], dtype=torch.long, device=self.device)
+        if any(v is not None for v in over.values()):
+            self._state, out = self.core.fresh(seed_t, episode_t, **over)
+        else:
+            self._state, out = self._core_step.fresh(seed_t, episode_t)
         obs, info = self._numpy_out({**self.core.zero_info(1), **out})
         self.agents = list(self.possible_agents)
         self._flown = []
@@ -377,7 +384,7 @@ class Cz150ParallelEnv(ParallelEnv):
             raise RuntimeError(f"{ENV_NAME}: the episode is over (or never started); "
                                "call reset() first")
         act = self._action_tensors(actions)
-        self._state, out = self.core.step(self._state, act["aircraft"], act.get("adversary"))
+        self._state, out = self._core_step(self._state, act["aircraft"], act.get("adversary"))
         obs, info = self._numpy_out(out)
         reward = float(out["reward"][0].to(torch.float32))
         terminated = bool(out["terminated"][0])
@@ -447,13 +454,14 @@ class Cz150ParallelEnv(ParallelEnv):
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state.pop("core", None)
+        state.pop("_core_step", None)
         state["_viewer"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self.core = GameCore(self.cfg, self.params, device=self.device,
-                             compile=self.__dict__.get("compile_core", False))
+        self.core = GameCore(self.cfg, self.params, device=self.device)
+        self._core_step = AotStep(self.core, 1, enabled=self.fast)
 
 
 def parallel_env(**options: Any) -> Cz150ParallelEnv:
@@ -470,14 +478,14 @@ def parallel_env(**options: Any) -> Cz150ParallelEnv:
     aircraft = options.pop("aircraft", None)
     render_mode = options.pop("render_mode", None)
     device = options.pop("device", "cpu")
-    compile_core = options.pop("compile_core", False)
+    fast = options.pop("fast", True)
     config = options.pop("config", None)
     if config is None:
         config = env_config_from_dict(options)
     elif options:
         raise ValueError(f"pass either config= or EnvConfig fields, not both (got "
                          f"{sorted(options)})")
-    return Cz150ParallelEnv(config, aircraft, render_mode, device, compile_core)
+    return Cz150ParallelEnv(config, aircraft, render_mode, device, fast)
 
 
 # ------------------------------------------------------------------ docstring tables

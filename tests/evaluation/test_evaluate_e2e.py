@@ -15,6 +15,8 @@ from cz150_marl.evaluation.tables import (
     stats,
 )
 
+pytestmark = pytest.mark.slow  # subprocess runs / compiles: pytest -m 'not slow' skips
+
 N = 5
 TABLES = ("per_policy", "per_method", "rl_vs_uic")
 FIGURES = ("distributions_stochastic.png", "distributions_adversarial.png", "rl_vs_uic.png",

@@ -18,6 +18,8 @@ from _train_utils import REPO, run_train
 from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.models import load_policy
 
+pytestmark = pytest.mark.slow  # subprocess runs / compiles: pytest -m 'not slow' skips
+
 
 def read_metrics(run_dir: Path) -> list[dict[str, str]]:
     with open(run_dir / "metrics.csv", newline="") as fh:
