@@ -22,6 +22,7 @@ other. Command line (what the background process runs): ``python -m cz150_marl.e
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import logging
 import os
@@ -63,6 +64,18 @@ _IN_STEP = ("envs/core.py", "envs/channels.py", "envs/config.py", "physics/", "a
             "disturbances.py", "paths.py", "rng.py", "uncertainty.py", "trim.py")
 
 
+def _code_only(source: str) -> str:
+    """The module's syntax tree without docstrings: comments and docs do not change the key."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        first = body[0] if isinstance(body, list) and body else None
+        if (isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+                and isinstance(first.value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
+
+
 def _source_digest() -> str:
     h = hashlib.sha256()
     for path in sorted(_PKG_ROOT.rglob("*.py")):
@@ -70,7 +83,7 @@ def _source_digest() -> str:
         if not rel.startswith(_IN_STEP):
             continue
         h.update(rel.encode())
-        h.update(path.read_bytes())
+        h.update(_code_only(path.read_text()).encode())
     return h.hexdigest()
 
 
