@@ -1,4 +1,4 @@
-# cz150-marl evaluation (paper IV, SPEC 9). Mirrors cz150_marl.evaluation.config.EvalConfig.
+# cz150-marl evaluation (paper IV; metrics: docs/modelling.md). Mirrors cz150_marl.evaluation.config.EvalConfig.
 #   python evaluate.py runs=[multirun/rarl,multirun/stochastic] baselines=[uic]
 defaults:
   - aircraft: cz150

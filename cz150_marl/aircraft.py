@@ -10,7 +10,8 @@ centred microseconds (surfaces) or normalised [0, 1] (throttle), the polynomial 
 degrees (surfaces) or rpm (throttle) before the conversion printed in the appendix, and the
 motor speed dT is in revolutions per second.
 
-Settings that ``SPEC.md`` section 1 adds to the paper (and why) are marked ``SPEC 1``.
+Settings that this project adds to the paper (propeller centring, field elevation, PWM limits,
+inertia sign) are explained in docs/modelling.md, "Aircraft model".
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ class AeroCoefficients:
 
 @dataclass(frozen=True)
 class ActuatorParams:
-    """PWM maps, command limits and first-order lags (paper Table VII, SPEC 1).
+    """PWM maps, command limits and first-order lags (paper Table VII; docs/modelling.md).
 
     Surface maps: delta_cmd [rad] = pi/180 * sum_k c_k pwm^k, pwm in centred microseconds.
     Throttle map: dT_cmd [rev/s] = (c_1 pwm + c_0) / 60, pwm normalised to [0, 1].
@@ -92,7 +93,7 @@ class ActuatorParams:
     pwm_coeffs_aileron: tuple[float, ...] = (-2.56e-1, -6.24e-2, 1.08e-8, -3.98e-8)
     pwm_coeffs_rudder: tuple[float, ...] = (-7.40e-1, 1.16e-1, 7.58e-6, -2.72e-7)
     pwm_coeffs_throttle: tuple[float, ...] = (2.91e3, 6.56e3)
-    # SPEC 1 (authors' settings): PWM limits; the cubic maps are monotone inside them.
+    # PWM limits (authors' settings, docs/modelling.md): the cubic maps are monotone inside them.
     pwm_limits_elevator: tuple[float, float] = (-400.0, 400.0)
     pwm_limits_aileron: tuple[float, float] = (-400.0, 400.0)
     pwm_limits_rudder: tuple[float, float] = (-300.0, 300.0)
@@ -165,7 +166,7 @@ class UncertaintyBounds:
 
 @dataclass(frozen=True)
 class AircraftParams:
-    """Physical parameters of the CZ-150 (paper Table V) plus the SPEC 1 settings.
+    """Physical parameters of the CZ-150 (paper Table V) plus the settings of docs/modelling.md.
 
     Attributes:
         mass: vehicle mass [kg].
@@ -174,11 +175,12 @@ class AircraftParams:
         area: wing reference area S [m^2].
         d_prop: propeller diameter [m].
         jxx, jyy, jzz, jxz: inertia tensor entries [kg m^2]; J = [[Jxx, 0, -Jxz], [0, Jyy, 0],
-            [-Jxz, 0, Jzz]] (SPEC 1, Jxz = +0.066).
+            [-Jxz, 0, Jzz]] (Jxz = +0.066; docs/modelling.md, "Aircraft model").
         g: gravitational acceleration [m/s^2].
-        j0: propeller advance-ratio centring J0 (SPEC 1; 0 gives the formula as printed).
+        j0: propeller advance-ratio centring J0 (0 gives the formula as printed; see
+            docs/modelling.md, "Aircraft model").
         rho_sl: ISA sea-level density [kg/m^3].
-        field_elevation: H0 [m] added to h = -z in the ISA density (SPEC 1).
+        field_elevation: H0 [m] added to h = -z in the ISA density (docs/modelling.md).
         constant_density: if true, rho is held at its value at h = 0 (i.e. at H0).
         aero, actuators, uncertainty: see the nested dataclasses.
     """

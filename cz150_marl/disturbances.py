@@ -1,4 +1,6 @@
-"""Disturbances (paper III-A, SPEC 5): steady wind, Dryden turbulence, sensor noise, input delay.
+"""Disturbances (paper III-A): steady wind, Dryden turbulence, sensor noise, input delay.
+
+The settings are listed in docs/modelling.md, "Disturbances".
 
 All of it is batched over envs and seeded per env through :mod:`cz150_marl.rng`.
 
@@ -8,7 +10,7 @@ forming filters
     H_u(s) = sigma_u sqrt(2 L_u / (pi V)) / (1 + (L_u / V) s)
     H_v(s) = sigma_v sqrt(L_v / (pi V)) (1 + sqrt(3) (L_v / V) s) / (1 + (L_v / V) s)^2
 
-(likewise w with sigma_w, L_w), evaluated at the nominal height and airspeed of SPEC 5 and
+(likewise w with sigma_w, L_w), evaluated at the configured nominal height and airspeed and
 discretised exactly at dt: x+ = Ad x + chol(Qd) n, n ~ N(0, I5), gust = C x, with
 Ad = expm(A dt) and Qd = integral_0^dt expm(A t) B Q B^T expm(A t)^T dt (Van Loan). The driving
 white noise has unit one-sided power spectral density in rad/s (the MIL-spec convention), i.e.
@@ -42,7 +44,7 @@ SENSOR_NAMES = ("p", "q", "r", "V_r", "phi", "theta", "psi", "x", "y", "z", "f_x
 
 @dataclass(frozen=True)
 class DisturbanceConfig:
-    """Disturbance settings (SPEC 5); mirrored by ``conf/env/default.yaml``'s ``disturbances``.
+    """Disturbance settings; mirrored by ``conf/env/default.yaml``'s ``disturbances``.
 
     Attributes:
         wind: enable the steady wind. wind_speed: (min, max) magnitude [m/s].

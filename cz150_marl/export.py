@@ -1,4 +1,4 @@
-"""Flight-ready export of a trained aircraft policy as ONNX, with a parity check (issue 7).
+"""Flight-ready export of a trained aircraft policy as ONNX, with a parity check.
 
 One command turns a training run directory into what a companion computer needs to fly the
 learned controller without TorchRL or the training stack::
@@ -23,7 +23,7 @@ delta_cmd_offset       (N, 4)      float64: delta_cmd - delta_cmd_ref [rad, rad,
                                    clip(ref + clip(a, -1, 1) * half_range, delta_min,
                                    delta_max) - ref
 delta_cmd              (N, 4)      float64: delta_cmd_ref + delta_cmd_offset
-pwm (``--pwm`` only)   (N, 4)      float64: the SPEC 1 PWM of delta_cmd, centred us (E, A,
+pwm (``--pwm`` only)   (N, 4)      float64: the PWM of delta_cmd, centred us (E, A,
                                    R) and normalised [0, 1] (T)
 =====================  ==========  ==========================================================
 
@@ -372,11 +372,12 @@ class FlightPolicy(nn.Module):
         return ((c[:, 3] * pwm + c[:, 2]) * pwm + c[:, 1]) * pwm + c[:, 0]
 
     def command_to_pwm(self, cmd: torch.Tensor) -> torch.Tensor:
-        """(N, 4) float64 commands -> PWM: Newton on the SPEC 1 cubics (surfaces), exact T.
+        """(N, 4) float64 commands -> PWM: Newton on the PWM cubics (surfaces), exact T.
 
         Starts from the secant through the PWM limits and takes ``NEWTON_STEPS`` steps, each
-        clamped to the limits. The maps are monotone there (SPEC 1), and four steps already
-        reach the reference bisection :func:`command_to_pwm` to 1e-12 us; the export's
+        clamped to the limits. The maps are monotone there (docs/modelling.md,
+        "Aircraft model"), and four steps already reach the reference bisection
+        :func:`command_to_pwm` to 1e-12 us; the export's
         parity check compares the two on every rollout observation.
         """
         lo, hi = self.pwm_lo[:3], self.pwm_hi[:3]
@@ -729,7 +730,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
     ]
     if module.pwm:
         outputs.append({"name": "pwm", "shape": ["N", 4], "unit": list(_PWM_UNITS),
-                        "description": "SPEC 1 PWM of delta_cmd (inverse of the cubic / linear "
+                        "description": "PWM of delta_cmd (inverse of the cubic / linear "
                                        f"maps: {NEWTON_STEPS} clamped Newton steps in float64)"})
     return {
         "format": "cz150_marl.export", "version": SIDECAR_VERSION,
@@ -754,7 +755,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
             "name": "observation", "shape": ["N", len(channels)], "dtype": "float32",
             "normalisation": "obs = clip(nan_to_0((raw - offset) / scale), -1, 1) inside the "
                              "graph; channel 6 (heading error) is wrapped to [-pi, pi) first",
-            "frames": "errors are y_meas - y_ref at the virtual vehicle s_k (SPEC 4); position "
+            "frames": "errors are y_meas - y_ref at the virtual vehicle s_k; position "
                       "error in the path frame at s_k; rates body axes; f_b = F/m body axes",
             "channels": channels,
         },
@@ -768,7 +769,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
             "pwm_unit": list(_PWM_UNITS),
             "pwm_coeffs": [list(v) for v in p.pwm_coeffs],
             "pwm_maps": "surfaces: delta [rad] = deg2rad(c0 + c1 pwm + c2 pwm^2 + c3 pwm^3), "
-                        "throttle: dT [rev/s] = (c0 + c1 pwm) / 60 (SPEC 1)",
+                        "throttle: dT [rev/s] = (c0 + c1 pwm) / 60",
         },
         "sensor_noise_std_training": list(cfg.env.disturbances.sensor_std)
         if cfg.env.disturbances.sensor_noise else None,
@@ -776,7 +777,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         "trim_table": {
             "source": "cz150_marl.trim.trim(kappa, gamma, airspeed, aircraft) with the run's "
                       "aircraft config; delta_cmd_ref and the reference attitude/rates/f_b are "
-                      "those of the segment's trim (SPEC 3); positions/heading from "
+                      "those of the segment's trim; positions/heading from "
                       "cz150_marl.paths.reference_path",
             "patterns": [list(pt) for pt in core.bank.patterns],
             "trims": _trim_table(core),
@@ -847,7 +848,7 @@ def main(argv: list[str] | None = None) -> int:
                          "checkpoints/last.pt)")
     ap.add_argument("--out", default=None, help="ONNX file (default <run_dir>/export/"
                                                 "policy.onnx); sidecar: same name, .json")
-    ap.add_argument("--pwm", action="store_true", help="add the PWM output (SPEC 1 maps)")
+    ap.add_argument("--pwm", action="store_true", help="add the PWM output (servo / ESC maps)")
     ap.add_argument("--n-parity", type=int, default=4096,
                     help="rollout observations for the parity check (0 = skip)")
     ap.add_argument("--tol", type=float, default=1e-5, help="parity tolerance (abs)")

@@ -1,4 +1,4 @@
-"""Reference paths (paper III-B, SPEC 3) and the virtual vehicle on them (SPEC 4).
+"""Reference paths (paper III-B) and the virtual vehicle on them.
 
 A pattern (kappa, gamma) is the figure-eight
 
@@ -16,7 +16,8 @@ segment's trim value. Arc length s is measured along the 3D path; s = V_r t in s
 
 :class:`ReferencePath` (numpy, float64) describes one pattern for users and tests;
 :class:`PathBank` stacks several patterns into torch tensors for the batched lookup and the
-virtual-vehicle projection used by the environments.
+virtual-vehicle projection used by the environments. The modelling choices are in
+docs/modelling.md, "Trims and paths" and "Virtual vehicle and path error".
 """
 
 from __future__ import annotations
@@ -168,7 +169,10 @@ class ReferencePath:
         self._end = p
 
     def n_steps(self, dt: float = 0.04) -> int:
-        """Episode length in steps: the nominal time to fly the pattern, rounded (SPEC 3)."""
+        """Episode length in steps: the nominal time to fly the pattern, rounded.
+
+        See docs/modelling.md, "Trims and paths".
+        """
         return int(round(self.duration / dt))
 
     def segment_index(self, s: np.ndarray | float) -> np.ndarray:
@@ -275,7 +279,9 @@ class PathLookup:
 
 
 class PathBank:
-    """Several patterns as padded torch tensors, for batched lookup and projection (SPEC 4).
+    """Several patterns as padded torch tensors, for batched lookup and projection.
+
+    The projection is the virtual vehicle of docs/modelling.md, "Virtual vehicle and path error".
 
     Args:
         patterns: (kappa, gamma) pairs; pattern index i refers to ``patterns[i]``.
@@ -400,11 +406,12 @@ class PathBank:
 
     def project(self, pattern: torch.Tensor, s_prev: torch.Tensor, position: torch.Tensor
                 ) -> torch.Tensor:
-        """Virtual vehicle: arc length (B,) of the closest path point near s_prev (SPEC 4).
+        """Virtual vehicle: arc length (B,) of the closest path point near s_prev.
 
-        The closest dense sample in the search window is refined by projecting onto the local
-        tangent, and the result is limited to [s_prev - window_back, 2 length] (the second lap
-        of the closed loop, see :meth:`lookup`).
+        As in docs/modelling.md, "Virtual vehicle and path error", the closest dense sample in
+        the search window is refined by projecting onto the local tangent, and the result is
+        limited to [s_prev - window_back, 2 length] (the second lap of the closed loop, see
+        :meth:`lookup`).
 
         Args:
             pattern: (B,) long pattern indices.

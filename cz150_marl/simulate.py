@@ -35,9 +35,10 @@ def simulate(
     """Integrate the 6DOF model open loop from x0 under a command history.
 
     Args:
-        x0: (16,) or (B, 16) initial state (SPEC 1 order).
+        x0: (16,) or (B, 16) initial state (order of :mod:`cz150_marl.physics.state`).
         delta_cmd: (T, 4) or (B, T, 4) commands [rad, rad, rad, rev/s], held over each step and
-            clipped to the SPEC 1 limits before the actuator lags.
+            clipped to the command limits before the actuator lags (docs/modelling.md,
+            "Aircraft model").
         wind_ned: optional steady wind, (3,) or (B, 3) NED [m/s], constant over the run.
         delta_c: optional Delta_C, (6,), (B, 6) constant, or (T, 6) / (B, T, 6) per step.
         dt: step [s]. params: aircraft parameters. dtype: computation dtype.

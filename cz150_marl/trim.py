@@ -1,4 +1,6 @@
-"""Trim solutions (paper III-B, SPEC 2): steady coordinated turns, climbs and straight flight.
+"""Trim solutions (paper III-B): steady coordinated turns, climbs and straight flight.
+
+See docs/modelling.md, "Trims and paths".
 
 A trim (kappa, gamma, V_r) is a steady motion with airspeed V_r, zero wind, sideslip beta = 0,
 flight-path angle gamma (gamma > 0 climbs, z_dot = -V_r sin gamma) and turn rate
@@ -10,7 +12,8 @@ solve seven equations: v_dot = 0 (3), omega_dot = 0 (3) and z_dot = -V_r sin gam
 body rates fixed by the turn, omega = epsilon^-1 [0, 0, psi_dot], so phi_dot = theta_dot = 0
 exactly, and actuator states equal to their commands. They are solved in float64 by
 ``scipy.optimize.least_squares`` (Levenberg-Marquardt, analytic Jacobian from torch) to a
-residual norm below 1e-9, at h = 0 (the density of SPEC 1 at the field elevation).
+residual norm below 1e-9, at h = 0 (the density at the field elevation, docs/modelling.md,
+"Aircraft model").
 """
 
 from __future__ import annotations
@@ -44,7 +47,8 @@ class Trim:
         kappa: horizontal path curvature [1/m] (> 0 turns right).
         gamma: flight-path angle [rad] (> 0 climbs).
         airspeed: V_r [m/s].
-        state: (16,) float64 state at the trim (SPEC 1 order) with x = y = z = psi = 0.
+        state: (16,) float64 state at the trim (order of :mod:`cz150_marl.physics.state`)
+            with x = y = z = psi = 0.
         delta_cmd: (4,) commands [rad, rad, rad, rev/s] (equal to the actuator states).
         residual: Euclidean norm of the seven trim equations at the solution.
         alpha: angle of attack [rad]; beta is 0 by construction.
@@ -174,7 +178,7 @@ def trim(
 
     Raises:
         TrimError: (a ValueError) for non-finite inputs, a residual above 1e-9, or a trim whose
-            commands fall outside the SPEC 1 limits.
+            commands fall outside the command limits (docs/modelling.md, "Aircraft model").
     """
     params = params or AircraftParams()
     values = (kappa, gamma, airspeed)

@@ -112,7 +112,7 @@ def test_physical_properties_match_paper_table_v():
     for name, value in PAPER_TABLE_V.items():
         assert getattr(p, name) == value, name
     assert p.g == 9.81
-    # SPEC 1 additions: J0 = 2, ISA at H0 = 630 m, variable density by default.
+    # Additions of docs/modelling.md: J0 = 2, ISA at H0 = 630 m, variable density by default.
     assert p.j0 == 2.0 and p.field_elevation == 630.0 and p.rho_sl == 1.225
     assert p.constant_density is False
 
@@ -133,7 +133,7 @@ def test_actuators_match_paper_table_vii():
     assert act.pwm_coeffs_throttle == (2.91e3, 6.56e3)
     # tau_A = 0.083, tau_E = 0.071, tau_R = 0.071, tau_T = 0.082 s; property order is E, A, R, T.
     assert act.tau == (0.071, 0.083, 0.071, 0.082)
-    # SPEC 1 PWM limits (authors' servo ranges, centred).
+    # PWM limits of docs/modelling.md (authors' servo ranges, centred).
     assert act.pwm_limits == ((-400.0, 400.0), (-400.0, 400.0), (-300.0, 300.0), (0.0, 1.0))
 
 

@@ -1,4 +1,7 @@
-"""Disturbances (SPEC 5): Dryden turbulence statistics, steady wind, counter-based RNG."""
+"""Disturbances: Dryden turbulence statistics, steady wind, counter-based RNG.
+
+See docs/modelling.md, "Disturbances".
+"""
 
 from __future__ import annotations
 
@@ -21,12 +24,12 @@ DT = 0.04
 
 
 def test_dryden_parameters_match_spec():
-    """SPEC 5 at W20 = 30 kt, h = 100 m (328.08 ft).
+    """docs/modelling.md, "Disturbances", at W20 = 30 kt, h = 100 m (328.08 ft).
 
     By hand: sigma_w = 0.1 * 30 kt * 0.514444 = 1.54333 m/s; 0.177 + 0.000823 * 328.084 =
     0.447013; sigma_u = 1.54333 / 0.447013^0.4 = 2.12976 m/s; L_u = 100 / 0.447013^1.2 =
-    262.794 m; L_w = 100 m. SPEC 5 prints 1.543, 2.129, 262.7 and 100: its digits are truncated,
-    not rounded (2.12976 -> 2.129, 262.794 -> 262.7), so compare with a one-unit band there.
+    262.794 m; L_w = 100 m. The short values 1.543, 2.129 and 262.7 given there are
+    truncated, not rounded (2.12976 -> 2.129, 262.794 -> 262.7), so compare with a one-unit band.
     """
     p = dryden_parameters(30.0, 100.0)
     h_ft = 100.0 / 0.3048
@@ -37,7 +40,7 @@ def test_dryden_parameters_match_spec():
     assert p["sigma_v"] == p["sigma_u"]
     assert p["L_u"] == pytest.approx(100.0 / denom**1.2, rel=1e-12)
     assert p["L_v"] == p["L_u"] and p["L_w"] == 100.0
-    # SPEC 5 printed numbers (truncated to the shown digits).
+    # The short values of docs/modelling.md (truncated to the shown digits).
     assert 1.543 <= p["sigma_w"] < 1.544
     assert 2.129 <= p["sigma_u"] < 2.130
     assert 262.7 <= p["L_u"] < 262.8

@@ -1,4 +1,4 @@
-"""ONNX export (issue 7): parity, closed-loop flight through ONNX Runtime, checkpoint errors.
+"""ONNX export: parity, closed-loop flight through ONNX Runtime, checkpoint errors.
 
 A smoke run is trained once per module (``train.py experiment=smoke`` in a subprocess). The
 deploy parts skip with a clear reason when the ``deploy`` extra (onnx, onnxruntime, onnxscript)

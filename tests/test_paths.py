@@ -1,4 +1,7 @@
-"""Reference paths (SPEC 3) and the virtual vehicle on them (SPEC 4)."""
+"""Reference paths and the virtual vehicle on them.
+
+See docs/modelling.md, "Trims and paths" and "Virtual vehicle and path error".
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-# CZ-150 (E-flite Carbon-Z Cessna 150T) — paper appendix, Tables V-VII, plus SPEC 1 settings.
+# CZ-150 (E-flite Carbon-Z Cessna 150T) — paper appendix, Tables V-VII, plus this project's settings (docs/modelling.md, Aircraft model).
 # Mirrors cz150_marl.aircraft.AircraftParams; a test keeps the two identical.
 mass: 4.90            # kg, vehicle mass m
 cbar: 0.320           # m, mean aerodynamic chord
@@ -8,13 +8,13 @@ d_prop: 0.406         # m, propeller diameter D_prop
 jxx: 0.546            # kg m^2
 jyy: 0.430            # kg m^2
 jzz: 0.801            # kg m^2
-jxz: 0.066            # kg m^2; J = [[Jxx,0,-Jxz],[0,Jyy,0],[-Jxz,0,Jzz]] (SPEC 1: Jxz = +0.066)
+jxz: 0.066            # kg m^2; J = [[Jxx,0,-Jxz],[0,Jyy,0],[-Jxz,0,Jzz]] (Jxz = +0.066, docs/modelling.md)
 g: 9.81               # m/s^2
-# SPEC 1: the printed C_X misses the propeller centring Jc = J - J0 used by the authors' code.
+# docs/modelling.md: the printed C_X misses the propeller centring Jc = J - J0 used by the authors' code.
 # Without it (j0: 0.0, the printed formula) there is no usable trim: descending trims need the
 # motor turning backwards and straight flight needs 2.2 rev/s.
 j0: 2.0               # -, advance-ratio centring J0
-# SPEC 1: ISA troposphere density at H0 + h, h = -z; rho(h=0) = 1.1526 kg/m^3.
+# docs/modelling.md: ISA troposphere density at H0 + h, h = -z; rho(h=0) = 1.1526 kg/m^3.
 rho_sl: 1.225         # kg/m^3, ISA sea-level density
 field_elevation: 630.0  # m, H0, field elevation the authors simulate at
 constant_density: false # bool, hold rho at its h = 0 value (exact trims when climbing)
@@ -58,7 +58,7 @@ actuators:            # Table VII; surfaces: rad = pi/180 * sum c_k pwm^k (pwm i
   pwm_coeffs_aileron: [-2.56e-1, -6.24e-2, 1.08e-8, -3.98e-8]   # [c0, c1, c2, c3], deg per us^k
   pwm_coeffs_rudder: [-7.40e-1, 1.16e-1, 7.58e-6, -2.72e-7]     # [c0, c1, c2, c3], deg per us^k
   pwm_coeffs_throttle: [2.91e3, 6.56e3]   # [c0, c1], rpm; rev/s = (c1 pwm + c0) / 60, pwm in [0, 1]
-  # SPEC 1 (authors' settings): servo ranges 1100-1900 us (E, A) and 1200-1800 us (R), centred.
+  # authors' settings (docs/modelling.md): servo ranges 1100-1900 us (E, A) and 1200-1800 us (R), centred.
   pwm_limits_elevator: [-400.0, 400.0]    # us
   pwm_limits_aileron: [-400.0, 400.0]     # us
   pwm_limits_rudder: [-300.0, 300.0]      # us

@@ -1,4 +1,4 @@
-# Aircraft-vs-adversary game (SPEC 3-7). Mirrors cz150_marl.envs.config.EnvConfig.
+# Aircraft-vs-adversary game (docs/modelling.md). Mirrors cz150_marl.envs.config.EnvConfig.
 # env.uncertainty is set by train.mode (rarl: adversarial, stochastic: stochastic).
 dt: 0.04                  # s, RK4 and control step
 airspeed: 21.0            # m/s, trim airspeed V_r,nom
@@ -40,7 +40,7 @@ reward:                   # paper III-D
   k4: 0.2                 # command-rate penalty (commands normalised per channel)
   margin_eps: 1.0e-6
   termination_penalty: 0.0   # subtracted on an early end (failure); 0 = paper (docs/learning.md)
-termination:              # SPEC 7
+termination:              # docs/modelling.md, Reset and termination
   max_path_error: 50.0    # m
   min_airspeed: 8.0       # m/s
   max_airspeed: 40.0      # m/s

@@ -1,6 +1,6 @@
 """Switched UIC baseline: synthesis CLI, the shipped controller set and the batched policy.
 
-Synthesis (``shared/UIC.md``, paper appendix "Switched UIC Controller Design")::
+Synthesis (docs/uic.md, paper appendix "Switched UIC Controller Design")::
 
     python -m cz150_marl.baselines.uic synthesize [--out DIR] [--jobs 2] [--models k,g ...]
     python -m cz150_marl.baselines.uic assemble [--out DIR]      # rebuild the set from parts
@@ -9,7 +9,7 @@ Synthesis (``shared/UIC.md``, paper appendix "Switched UIC Controller Design")::
 ``synthesize`` builds the 25 plants of :mod:`.uic_plants`, designs an N-eventually
 time-invariant (N = 5) controller for each (:func:`.uic_synthesis.synthesize`: SDP 1 -> xi_min,
 SDP 2 at 1.3 xi_min, controller reconstruction) in a process pool, runs the three verifications
-of UIC.md on each design and writes one part file per model to ``DIR/parts/`` as soon as it is
+of docs/uic.md on each design and writes one part file per model to ``DIR/parts/`` as soon as it is
 done, then assembles every part found into ``DIR/uic_controllers.npz`` + ``.json`` (the set
 shipped with the package, default ``DIR`` = ``cz150_marl/baselines/data``). Evaluation only
 loads that file; no solver is needed. Without design flags it rebuilds the shipped set's design
@@ -29,8 +29,9 @@ Policy: :class:`SwitchedUIC` drives the aircraft of the batched env as a fixed o
   h = -down), u = CK_k xK + DK_k dy, xK <- AK_k xK + BK_k dy;
 - the env command is delta_cmd_ref + u, so the returned normalised action is
   u / action_half_range; the policy sets ``clip_action = False``, so the env does not clip it
-  to [-1, 1] as it does an RL policy's, and only the SPEC 1 command limits bound the command
-  (``clip_to_half_range=True`` restores the RL clip, for comparison).
+  to [-1, 1] as it does an RL policy's, and only the command limits (docs/modelling.md,
+  "Aircraft model") bound the command (``clip_to_half_range=True`` restores the RL clip, for
+  comparison).
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ class SwitchedUIC:
         device: torch device.
         reset_on_switch: zero the controller state at each switch (default False: carried).
         clip_to_half_range: also clip the action to [-1, 1] like an RL policy's (default False:
-            the command delta_cmd_ref + u is limited by the SPEC 1 command limits only, as the
+            the command delta_cmd_ref + u is limited by the command limits only, as the
             authors' simulation does; the env reads this through ``clip_action``).
         dtype: dtype of the controller arithmetic (float64 default; the action is returned in
             float32).
@@ -152,7 +153,7 @@ class SwitchedUIC:
         self.dtype = dtype
         self.num_envs = int(num_envs)
         self.reset_on_switch = bool(reset_on_switch)
-        #: read by the env (``GameCore.clips_action``): False = only the SPEC 1 limits apply
+        #: read by the env (``GameCore.clips_action``): False = only the command limits apply
         self.clip_action = bool(clip_to_half_range)
         kap = np.asarray(controllers["kappa"], dtype=np.float64)
         gam = np.asarray(controllers["gamma"], dtype=np.float64)
@@ -269,7 +270,7 @@ def load_uic_policy(
         device: torch device.
         reset_on_switch: zero the controller state at each switch (default: carried over).
         clip_to_half_range: clip the action to [-1, 1] as for an RL policy (default False:
-            limited by the SPEC 1 command limits only).
+            limited by the command limits only).
 
     Returns:
         A :class:`SwitchedUIC`.

@@ -1,10 +1,11 @@
-"""The 25 linearised plants of the switched UIC baseline (paper appendix, ``shared/UIC.md``).
+"""The 25 linearised plants of the switched UIC baseline (paper appendix; docs/uic.md).
 
-For every trim (kappa, gamma) in K_con x Gamma_con (SPEC 2) the 6DOF model is linearised in the
-path frame (:func:`cz150_marl.linearize.linearize`, ``frame="path"``) so that the error dynamics
-along the trim trajectory are time invariant, and discretised by zero-order hold at dt = 0.04 s.
+For every trim (kappa, gamma) in K_con x Gamma_con (docs/modelling.md, "Trims and paths") the
+6DOF model is linearised in the path frame (:func:`cz150_marl.linearize.linearize`,
+``frame="path"``) so that the error dynamics along the trim trajectory are time invariant, and
+discretised by zero-order hold at dt = 0.04 s.
 
-Conventions (UIC.md, the authors' design script):
+Conventions (docs/uic.md, "Plants, synthesis, shipped set, policy"; the authors' design script):
 
 - **State order** (16, the order Lambda's indices refer to)::
 
@@ -19,10 +20,12 @@ Conventions (UIC.md, the authors' design script):
 - **Measurement** y = [p q r, V_r, phi theta psi, x y h] (10; no accelerometers).
   V_r = |v - R_Ib^T w| is linearised with the wind, so wind enters y (and z) directly.
 - **Disturbance** d = [wind (3, NED steady wind); sensor noise (10)], weights folded in:
-  wind 10 I3, noise 3 diag(sigma) with the SPEC 5 sigmas (``DisturbanceConfig.sensor_std``).
+  wind 10 I3, noise 3 diag(sigma) with the sensor-noise sigmas of docs/modelling.md,
+  "Disturbances" (``DisturbanceConfig.sensor_std``).
   Optionally (``delta_c_weight > 0``, the shipped set uses 5) d also holds the 6 aerodynamic
-  coefficient perturbations Delta_C (SPEC 6) weighted by ``delta_c_weight`` x their bounds: a
-  departure from the paper, without which stochastic Delta_C destabilises most trials.
+  coefficient perturbations Delta_C (docs/modelling.md, "Coefficient process") weighted by
+  ``delta_c_weight`` x their bounds: a departure from the paper, without which stochastic
+  Delta_C destabilises most trials.
 - **Performance** z = diag(w) [p q r, V_r, phi theta psi, h x y, dE dA dR dT] with
   w = [1/(2 pi) x3, 0.1, 4/pi, 4/pi, 1/pi, 0.2 x3, 5 x4] (paper appendix; ``build_plant(
   z_weights={...})`` replaces single entries; the shipped set's design raises p q r to 1 and
@@ -30,12 +33,13 @@ Conventions (UIC.md, the authors' design script):
 - **Lambda** (16 x 5): (3,1) = 0.1 (r), (7,2) = 0.5 (phi), (8,3) = 0.5 (theta),
   (13,4) = 0.2 (dE), (16,5) = 0.2 (dT), 1-based, in the state order above.
 
-- **Throttle state unit**: the simulator's dT is in rev/s (SPEC 1, trims 60-128 rev/s), but the
-  printed weight 5 and Lambda entry 0.2 only make sense for a normalised throttle (the authors'
-  PWM in [0, 1]: a 0.2 change is about the throttle change between two Gamma_con trims). The
-  plant state dT is therefore the motor-speed error divided by ``throttle_scale`` = the width of
-  the throttle command range (dT_max - dT_min = 109.3 rev/s, i.e. PWM units to first order).
-  The input u stays in rev/s, so the controller's output needs no conversion.
+- **Throttle state unit**: the simulator's dT is in rev/s (trims 60-128 rev/s, docs/modelling.md,
+  "Aircraft model"), but the printed weight 5 and Lambda entry 0.2 only make sense for a
+  normalised throttle (the authors' PWM in [0, 1]: a 0.2 change is about the throttle change
+  between two Gamma_con trims). The plant state dT is therefore the motor-speed error divided by
+  ``throttle_scale`` = the width of the throttle command range (dT_max - dT_min = 109.3 rev/s,
+  i.e. PWM units to first order). The input u stays in rev/s, so the controller's output needs
+  no conversion.
 """
 
 from __future__ import annotations
@@ -86,7 +90,7 @@ DELTA_C_NAMES = ("dC_X", "dC_Y", "dC_Z", "dC_L", "dC_M", "dC_N")
 WIND_WEIGHT = 10.0
 NOISE_SCALE = 3.0
 
-# SPEC-order state indices (x y z u v w phi theta psi p q r dE dA dR dT)
+# simulator state-order indices (x y z u v w phi theta psi p q r dE dA dR dT)
 _SPEC = {n: i for i, n in enumerate(
     ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r", "dE", "dA", "dR", "dT"))}
 # sensor_std (13, SENSOR order p q r V phi theta psi x y z fx fy fz) -> the 10 measurements
@@ -108,7 +112,7 @@ class ModelInfo:
     Attributes:
         kappa, gamma: the grid point [1/m], [rad].
         index: (i, j) indices into (K_CON, GAMMA_CON).
-        trim_state: (16,) trim state in SPEC 1 order (x = y = z = psi = 0).
+        trim_state: (16,) trim state in the simulator's state order (x = y = z = psi = 0).
         delta_cmd_trim: (4,) trim commands [rad, rad, rad, rev/s].
         course_offset: course minus heading at the trim [rad].
         transform: (16, 16) T with x_uic = T dx_spec (signed rotation, dT row scaled).
@@ -261,8 +265,9 @@ def build_plant(
         index: grid indices stored in the metadata.
         scale_throttle: express the dT state in units of :func:`throttle_scale` (default).
         delta_c_weight: if > 0, append the 6 aerodynamic coefficient perturbations Delta_C
-            (SPEC 6) to the disturbance d, weighted by ``delta_c_weight * delta_max`` (the
-            uncertainty bounds of ``params``); 0 (the paper's design) leaves them out.
+            (docs/modelling.md, "Coefficient process") to the disturbance d, weighted by
+            ``delta_c_weight * delta_max`` (the uncertainty bounds of ``params``); 0 (the
+            paper's design) leaves them out.
         noise_factors: extra factors on the design noise weight of single measurements, by
             ``MEAS_NAMES`` name (e.g. ``{"psi": 3.0}``: the heading noise enters the design at
             3 x 3 sigma); default none (the paper's 3 sigma everywhere).

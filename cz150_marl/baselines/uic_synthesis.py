@@ -1,8 +1,8 @@
 """Synthesis of N-eventually time-invariant output-feedback UIC controllers for one LTI plant.
 
 The "uncertain initial condition" (UIC) design of Farhood & Dullerud (2008), as used for the
-switched UIC baseline of the paper (appendix "Switched UIC Controller Design") and written out in
-``shared/UIC.md``. One discrete-time plant
+switched UIC baseline of the paper (appendix "Switched UIC Controller Design"; summarised in
+docs/uic.md, "Plants, synthesis, shipped set, policy"). One discrete-time plant
 
 .. code-block:: text
 
@@ -44,10 +44,10 @@ Pipeline of :func:`synthesize` (the authors' MATLAB scripts ``LTIoptsolUIC.m`` /
 4. Verification: the analysis SDP on the closed loop (:func:`analyze`), the spectral radius of the
    tail closed loop and a lower bound from the truncated closed-loop operator (:func:`verify`).
 
-Numerics: the SDPs are solved by Clarabel through cvxpy (SCS only on explicit request; UIC.md
-reports that SCS at default tolerances returned a level 7x too small). Every LMI is built with
-``cp.bmat`` and symmetrised before ``>>``. Because the controller only sees ``y`` and produces
-``u``, a state scaling ``x = Tx x_s`` of the plant leaves the controller unchanged;
+Numerics: the SDPs are solved by Clarabel through cvxpy (SCS only on explicit request: at its
+default tolerances SCS returned a level 7x too small). Every LMI is built with ``cp.bmat`` and
+symmetrised before ``>>``. Because the controller only sees ``y`` and produces ``u``, a state
+scaling ``x = Tx x_s`` of the plant leaves the controller unchanged;
 :func:`synthesize` and :func:`analyze` accept ``Tx`` (a vector for a diagonal scaling, a matrix,
 or ``"auto"`` for :func:`balance_scaling`, the default) and solve all SDPs on the scaled plant.
 Input / output scalings ``Tu, Ty`` (``u = Tu u_s``, ``y = Ty y_s``) are performance-invariant
@@ -591,7 +591,9 @@ def _elimination_sdp(
     solver: str,
     verbose: bool,
 ) -> dict[str, Any]:
-    """SDP of UIC.md in (R_k, S_k, gamma, e, f1, f2, p, t); gamma None means minimise it."""
+    """SDP 1 / 2 of the module docstring in (R_k, S_k, gamma, e, f1, f2, p, t); gamma None
+    means minimise it.
+    """
     dm = plant.dims
     n, nx0 = dm["n"], dm["nx0"]
     L = np.block([[plant.A, plant.B1], [plant.C1, plant.D11]])  # (n+nz, n+nd)
@@ -848,7 +850,8 @@ def synthesize(
         Ty: measurement scaling ``y = Ty y_s`` used for the SDPs, undone on the result.
         jmax: bound on ``||[AK BK; CK DK]_k||_2`` during margin maximisation (scaled coordinates).
         reduce_lmi: solve the exactly equivalent reduced controller LMI (see
-            ``_controller_step``); False solves the full LMI of UIC.md (about 20x slower at n=16).
+            ``_controller_step``); False solves the full LMI (step 3 of the module docstring;
+            about 20x slower at n=16).
         check: run :func:`verify` (analysis SDP, tail stability, lower bound) and store it in
             ``info["verification"]``; ``xi`` is NaN when False.
         horizon: horizon of the lower bound in the verification.
@@ -1032,7 +1035,7 @@ def analyze(
     verbose: bool = False,
     details: bool = False,
 ) -> float | tuple[float, dict[str, Any]]:
-    """Certified level of the closed loop: min sqrt(e (f1 + f2)) over the certificate of UIC.md.
+    """Certified level of the closed loop: min sqrt(e (f1 + f2)) over the module's certificate.
 
     The closed loop is time varying for k < N and invariant afterwards; one ``P_k`` per k = 0..N
     (``P_{N+1} = P_N``). e is normalised to 1 (scaling invariance), the SDP minimises ``f1 + f2``
@@ -1211,7 +1214,7 @@ def verify(
     iters: int = 50,
     analysis: bool = True,
 ) -> dict[str, Any]:
-    """The three checks of UIC.md; never raises, reports.
+    """The three checks (a)-(c) of docs/uic.md; never raises, reports.
 
     With ``analysis=False`` the level of (a) is the floating-point re-check of the stored
     synthesis certificate (:func:`certificate_level`, needs ``ctrl.P``) instead of the analysis

@@ -1,4 +1,8 @@
-"""Typed configuration of the aircraft-vs-adversary game (SPEC 5-7); mirrors ``conf/env/``."""
+"""Typed configuration of the aircraft-vs-adversary game; mirrors ``conf/env/``.
+
+docs/modelling.md describes the settings: "Disturbances", "Coefficient process", "Reset and
+termination".
+"""
 
 from __future__ import annotations
 
@@ -51,7 +55,7 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class TerminationConfig:
-    """SPEC 7 termination limits (terminated, not truncated)."""
+    """Termination limits (terminated, not truncated; docs/modelling.md, Reset and termination)."""
 
     max_path_error: float = 50.0  # m
     min_airspeed: float = 8.0  # m/s
@@ -90,7 +94,7 @@ class EnvConfig:
         action_half_range: aircraft action a in [-1, 1]^4 maps to delta_cmd - delta_cmd_ref =
             a * half_range per channel [rad, rad, rad, rev/s].
         path_ds, window_back, window_ahead: path table spacing and virtual-vehicle search
-            window [m] (SPEC 4).
+            window [m] (docs/modelling.md, "Virtual vehicle and path error").
         tracking_scale: the 13 scales the tracking errors are divided by before clipping to
             [-1, 1] (rates rad/s, airspeed m/s, attitude rad, path-frame position m, specific
             force m/s^2; the paper does not print its scales).

@@ -6,7 +6,7 @@ game state is a plain ``dict[str, Tensor]`` with leading batch dimension B (no h
 ==============  ===========  ===================================================================
 key             shape        meaning
 ==============  ===========  ===================================================================
-x               (B, 16)      aircraft state (SPEC 1 order)
+x               (B, 16)      aircraft state (order of :mod:`cz150_marl.physics.state`)
 turb            (B, 5)       Dryden forming-filter state
 wind            (B, 3)       steady wind, NED [m/s]
 delta_c         (B, 6)       current Delta_C (X, Y, Z, L, M, N)
@@ -21,7 +21,7 @@ seed, episode   (B,)         env seed and episode counter (for the next reset)
 ==============  ===========  ===================================================================
 
 Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
-(a_k clipped to [-1, 1] first unless ``clip_action=False``, the UIC's SPEC-1-only limit) is
+(a_k clipped to [-1, 1] first unless ``clip_action=False``, the UIC's command-limits-only case) is
 queued, the delayed command is applied; Delta_C_k = the action b_k mapped onto the feasible
 interval after Delta_C_{k-1} (:mod:`cz150_marl.uncertainty`; Delta_C_0 is drawn at reset); the state
 is integrated by RK4 with wind + gust_k + Delta_C_k held; the Dryden filter advances; the virtual
@@ -102,8 +102,8 @@ class GameCore:
         config: game settings. aircraft: aircraft parameters (default CZ-150).
         device: torch device of every tensor.
         compile: wrap :meth:`step` in ``torch.compile`` (static shapes) and :meth:`fresh` in
-            a dynamic-batch ``torch.compile`` (together ~60-90 s to compile on first use, a
-            few seconds from the inductor cache; 4-20x faster after).
+            a dynamic-batch ``torch.compile`` (compiles on first use, then the inductor cache
+            serves it; compile times and speed-ups: docs/benchmarks.md).
     """
 
     def __init__(self, config: EnvConfig | None = None, aircraft: AircraftParams | None = None,
@@ -165,7 +165,7 @@ class GameCore:
         wind: torch.Tensor | None = None,
         delay: torch.Tensor | None = None,
     ) -> dict[str, torch.Tensor]:
-        """Fresh episode states (SPEC 7 reset) for a batch.
+        """Fresh episode states for a batch (docs/modelling.md, "Reset and termination").
 
         Args:
             seed: (B,) long env seeds. episode: (B,) long episode counters (draws differ per
@@ -403,8 +403,10 @@ class GameCore:
         """delta_cmd_k (B, 4) = clip(delta_cmd_ref(s_k) + clip(a, -1, 1) * half_range).
 
         With ``clip_action=False`` the action is not clipped to [-1, 1] first, so only the
-        SPEC 1 command limits bound the command (a fixed controller such as the UIC, whose
-        command is delta_cmd_ref + u "limited as SPEC 1").
+        command limits (docs/modelling.md, "Aircraft model") bound the command. This is for
+        a fixed controller such as the UIC, whose command delta_cmd_ref + u is limited by the
+        command limits only, as in the authors' simulation (docs/uic.md,
+        "Plants, synthesis, shipped set, policy").
         """
         ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
         return self._limited_command(ref_cmd, action, clip_action)
@@ -430,7 +432,8 @@ class GameCore:
     @staticmethod
     def clips_action(policy: Any) -> bool:
         """Whether the env clips this aircraft policy's action to [-1, 1] (True unless the
-        policy sets ``clip_action = False``, as the UIC does: it is limited by SPEC 1 only).
+        policy sets ``clip_action = False``, as the UIC does: it is limited by the command
+        limits only).
         """
         return bool(getattr(policy, "clip_action", True))
 
@@ -449,7 +452,7 @@ class GameCore:
             aircraft_action: (B, 4) in [-1, 1] (clipped).
             adversary_action: (B, 6) in [-1, 1] (clipped); used in ``adversarial`` mode only.
             clip_action: clip the aircraft action to [-1, 1] (default); False leaves only the
-                SPEC 1 command limits (see :meth:`command`). Compiled, each value is one graph.
+                command limits (see :meth:`command`). Compiled, each value is one graph.
             adversary_mask: ``adversarial`` mode only, (B,) bool: envs where it is False draw
                 Delta_C's action as the ``stochastic`` mode does instead of taking the
                 adversary's (``train.adversary_share``); None: the adversary acts everywhere.
@@ -505,7 +508,7 @@ class GameCore:
             "rate": -rc.k4 * (((cmd - state["cmd_prev"]) / self.cmd_half) ** 2).sum(-1),
         }
         terms = {k: torch.nan_to_num(v, 0.0, 0.0, 0.0) for k, v in terms.items()}
-        # ---- termination (SPEC 7) and truncation
+        # ---- termination and truncation (docs/modelling.md, "Reset and termination")
         obs = self.observe(new)
         tc = self.cfg.termination
         euler = x_next[:, S.EULER]

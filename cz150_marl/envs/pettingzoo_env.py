@@ -44,15 +44,16 @@ class Cz150ParallelEnv(ParallelEnv):
 
     Description
     -----------
-    A fixed-wing aircraft (SPEC 1 6DOF model, RK4 at dt = 0.04 s) flies a figure-eight
-    reference path (SPEC 3: straight, 270 deg turn (kappa, gamma), straight, 270 deg turn
-    (-kappa, -gamma)) in steady wind and Dryden turbulence, with sensor noise and a random
-    input delay of 0 or 1 step (SPEC 5). The ``aircraft`` agent commands the four actuators as
-    offsets from the trim command of the reference segment it is on; the ``adversary`` agent
-    steers the rate of change of a bounded perturbation Delta_C of the six aerodynamic
-    coefficients (SPEC 6). The game is zero-sum: the adversary's reward is exactly the
-    negative of the aircraft's. A virtual vehicle on the path (the closest path point, searched
-    in a window ahead of the last one, SPEC 4) defines the reference at every step.
+    A fixed-wing aircraft (6DOF model, RK4 at dt = 0.04 s) flies a figure-eight reference path
+    (straight, 270 deg turn (kappa, gamma), straight, 270 deg turn (-kappa, -gamma)) in steady
+    wind and Dryden turbulence, with sensor noise and a random input delay of 0 or 1 step. The
+    ``aircraft`` agent commands the four actuators as offsets from the trim command of the
+    reference segment it is on; the ``adversary`` agent steers the rate of change of a bounded
+    perturbation Delta_C of the six aerodynamic coefficients. The game is zero-sum: the
+    adversary's reward is exactly the negative of the aircraft's. A virtual vehicle on the path
+    (the closest path point, searched in a window ahead of the last one) defines the reference
+    at every step. docs/modelling.md describes each part: "Aircraft model", "Trims and paths",
+    "Disturbances", "Coefficient process" and "Virtual vehicle and path error".
 
     Agents
     ------

@@ -54,7 +54,8 @@ class Cz150TorchRLEnv(EnvBase):
             it also receives a dict with the raw ``tracking_error``, ``cmd_ref``, ``kappa``,
             ``gamma`` and ``t``; an optional ``reset(mask)`` method is called at resets; a
             fixed aircraft policy with ``clip_action = False``, such as the UIC, is limited by
-            the SPEC 1 command limits only, not clipped to [-1, 1]).
+            the command limits only (docs/modelling.md, "Aircraft model"), not clipped to
+            [-1, 1]).
         info_keys: the ``INFO_KEYS`` to return under (group, "info") (default all); fewer
             keys make every TensorDict operation of a step cheaper (the trainer keeps only
             ``path_error``).
@@ -86,7 +87,7 @@ class Cz150TorchRLEnv(EnvBase):
         self.core = GameCore(config, aircraft, device=self.device, compile=compile_core)
         self.cfg = self.core.cfg
         self.opponents = dict(opponents or {})
-        # a fixed aircraft controller may be limited by SPEC 1 only (the UIC: clip_action=False)
+        # a fixed aircraft controller (the UIC: clip_action=False) may see the command limits only
         self._clip_aircraft = GameCore.clips_action(self.opponents.get("aircraft"))
         for name in self.opponents:
             if name not in self.core.agents:

@@ -1,4 +1,6 @@
-"""Evaluation of trained controllers and baselines (paper IV, SPEC 9).
+"""Evaluation of trained controllers and baselines (paper IV).
+
+The metrics are defined in docs/modelling.md, "Evaluation metrics".
 
 Modules, in pipeline order: :mod:`~cz150_marl.evaluation.config` (typed config of
 ``evaluate.py``), :mod:`~cz150_marl.evaluation.policies` (controllers from run dirs, baselines),

@@ -1,15 +1,17 @@
-"""Per-trial evaluation metrics (SPEC 9, paper IV).
+"""Per-trial evaluation metrics (paper IV; docs/modelling.md, "Evaluation metrics").
 
 For one trial of N steps (k = 1..N are the states reached after each control step, so the
 initial state at reset is not counted):
 
-* ``mpe``    mean path error  mean_k e_k, e_k = ||p_k - p_ref(s_k)|| [m] (SPEC 4, true state);
+* ``mpe``    mean path error  mean_k e_k, e_k = ||p_k - p_ref(s_k)|| [m] (true state;
+  docs/modelling.md, "Virtual vehicle and path error");
 * ``maxpe``  maximum path error  max_k e_k [m];
 * ``effort`` control effort  sum_k ||a_k||_2 of the aircraft action in normalised units
   (clipped to [-1, 1] as the env applies it); ``effort_per_step`` = effort / N;
 * ``sat_<ch>`` share of steps in which channel ch (dE, dA, dR, dT) of delta_cmd sits at a
   command limit; ``sat_any`` share of steps with any channel saturated;
-* ``failed`` the trial terminated early (SPEC 7 termination, not the time limit).
+* ``failed`` the trial terminated early (docs/modelling.md, "Reset and termination"), not at
+  the time limit.
 
 Steps whose state is non-finite (a numerical departure, always a failure) are left out of the
 path-error statistics. The functional forms (:func:`trial_metrics` and friends) take whole
@@ -79,7 +81,7 @@ def saturation_share(saturated: Sequence[Sequence[bool]] | np.ndarray) -> np.nda
 
 def trial_metrics(path_error: np.ndarray, actions: np.ndarray, saturated: np.ndarray,
                   terminated: bool, rewards: np.ndarray | None = None) -> dict[str, float]:
-    """Every SPEC 9 metric of one trial from its histories (k = 1..N).
+    """Every metric of the module docstring for one trial, from its histories (k = 1..N).
 
     Args:
         path_error: (N,) e_k [m].

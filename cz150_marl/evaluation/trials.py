@@ -36,7 +36,7 @@ from cz150_marl.evaluation.metrics import METRIC_COLUMNS, TrialAccumulator
 __all__ = ["CONDITIONS", "make_core", "trial_seeds", "trial_patterns", "exogenous",
            "run_trials", "record_episode", "EpisodeRecord"]
 
-#: Evaluation conditions = env uncertainty modes (SPEC 6).
+#: Evaluation conditions = env uncertainty modes (docs/modelling.md, "Coefficient process").
 CONDITIONS = ("stochastic", "adversarial", "none")
 _OBS_KEYS = ("aircraft", "adversary", "tracking_error", "cmd_ref", "kappa", "gamma")
 

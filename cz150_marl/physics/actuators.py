@@ -1,4 +1,6 @@
-"""Actuators (paper appendix, SPEC 1): PWM maps, their inverses, command limits, first-order lags.
+"""Actuators (paper appendix): PWM maps, their inverses, command limits, first-order lags.
+
+The PWM and command limits are explained in docs/modelling.md, "Aircraft model".
 
 Channel order is (E, A, R, T). Surface PWM is in centred microseconds, throttle PWM normalised to
 [0, 1]; commands are rad (surfaces) and rev/s (motor speed).
@@ -49,8 +51,8 @@ def command_to_pwm(delta_cmd: torch.Tensor, params: AircraftParams, iters: int =
     """Invert the PWM maps: commands (..., 4) -> PWM (..., 4), inside the PWM limits.
 
     Commands outside [delta_min, delta_max] map to the nearest PWM limit. The surface maps are
-    monotone inside the limits (SPEC 1), so bisection converges to the unique root
-    (60 halvings of an 800 us interval: below 1e-15 us).
+    monotone inside the limits (docs/modelling.md, "Aircraft model"), so bisection converges
+    to the unique root (60 halvings of an 800 us interval: below 1e-15 us).
     """
     out = []
     coeffs = params.actuators.pwm_coeffs
@@ -75,7 +77,7 @@ def command_to_pwm(delta_cmd: torch.Tensor, params: AircraftParams, iters: int =
 def clip_command(
     delta_cmd: torch.Tensor, delta_min: torch.Tensor, delta_max: torch.Tensor
 ) -> torch.Tensor:
-    """Clip commands (..., 4) to the limits (SPEC 1: before the actuator lag)."""
+    """Clip commands (..., 4) to the limits, before the actuator lag (docs/modelling.md)."""
     return torch.minimum(torch.maximum(delta_cmd, delta_min), delta_max)
 
 

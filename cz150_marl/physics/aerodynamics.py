@@ -1,4 +1,6 @@
-"""Aerodynamic coefficients (paper appendix, SPEC 1 propeller centring) and body loads.
+"""Aerodynamic coefficients (paper appendix, with the propeller centring) and body loads.
+
+The propeller centring is explained in docs/modelling.md, "Aircraft model".
 
 Body axes: X forward, Y right, Z down; L roll, M pitch, N yaw moments (right-hand about x, y, z).
 The adversary's / stochastic perturbation Delta_C (..., 6), order X, Y, Z, L, M, N, is added to
@@ -33,7 +35,8 @@ def aero_coefficients(
 
     Returns:
         (..., 6) coefficients. The propeller term uses the inverse advance ratio
-        J = dT D_prop / V_r centred as Jc = J - J0 (SPEC 1; J0 = 0 is the printed formula).
+        J = dT D_prop / V_r centred as Jc = J - J0 (J0 = 0 is the printed formula; see
+        docs/modelling.md, "Aircraft model").
     """
     a = params.aero
     p, q, r = omega.unbind(-1)

@@ -1,4 +1,7 @@
-"""Air density (SPEC 1): ISA troposphere at the field elevation H0 plus the height h = -z."""
+"""Air density: ISA troposphere at the field elevation H0 plus the height h = -z.
+
+See docs/modelling.md, "Aircraft model".
+"""
 
 from __future__ import annotations
 

@@ -7,8 +7,8 @@ actuator lags (:mod:`.actuators`) -> classical RK4 at dt (this module).
 All functions are pure and batched over any leading dimensions ``...``; disturbances enter as
 inputs: ``wind_ned`` (..., 3) is the steady wind in NED [m/s] and ``gust_body`` (..., 3) the
 turbulence velocity in body axes [m/s]; the air-relative velocity is
-``v_r = v - R_Ib^T wind_ned - gust_body`` (SPEC 1, 5). Commands, wind and Delta_C are held
-constant over a step (SPEC 1).
+``v_r = v - R_Ib^T wind_ned - gust_body``. Commands, wind and Delta_C are held constant over a
+step (docs/modelling.md, "Aircraft model" and "Disturbances").
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def state_derivative(
     gust_body: torch.Tensor | None = None,
     delta_c: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """x_dot (..., 16) of the 6DOF model (SPEC 1 state order).
+    """x_dot (..., 16) of the 6DOF model (state order of :mod:`cz150_marl.physics.state`).
 
     Args:
         x: (..., 16) state.
@@ -111,7 +111,7 @@ def rk4_step(
     Args:
         x: (..., 16) state at t_k.
         delta_cmd: (..., 4) command; clipped to ``limits = (delta_min, delta_max)`` first when
-            given (SPEC 1), then held.
+            given (docs/modelling.md, "Aircraft model"), then held.
         params: aircraft parameters.
         dt: step [s] (0.04 in the paper).
         wind_ned, gust_body, delta_c: disturbances held over the step.

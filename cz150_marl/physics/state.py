@@ -1,4 +1,6 @@
-"""Layout of the 16-value aircraft state (SPEC 1) and of the 4-value command.
+"""Layout of the 16-value aircraft state and of the 4-value command.
+
+The state is described in docs/modelling.md, "Aircraft model".
 
 State ``x`` (..., 16), NED inertial frame, body axes x forward, y right, z down:
 

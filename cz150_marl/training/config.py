@@ -99,7 +99,7 @@ class TrainConfig:
         num_threads: torch intra-op threads (``torch.set_num_threads``); 0 keeps torch's
             default. 1 is fastest for the paper's small batches (8 envs, minibatch 64) and for
             parallel sweeps: several threads on tiny tensors spin and oversubscribe the cores
-            (measured here: a minibatch update 4.7 ms with 1 thread, ~40 ms with 2 under load).
+            (figures: docs/benchmarks.md).
     """
 
     mode: str = "rarl"

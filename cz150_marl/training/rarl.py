@@ -154,7 +154,7 @@ class Trainer:
             total_frames=-1, exploration_type=ExplorationType.RANDOM,
             auto_register_policy_transforms=False,
             # no trajectory ids (unused), no per-step policy output checks, optionally the
-            # policy compiled: 2.5 -> 1.7 ms per 8-env step at the paper config
+            # policy compiled (per-step cost: docs/benchmarks.md)
             track_traj_ids=False, trust_policy=True,
             compile_policy=bool(self.cfg.train.compile_policy),
         )

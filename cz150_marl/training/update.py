@@ -9,8 +9,8 @@ Two implementations of the same step, chosen by ``train.compile_update``:
   ``trace_autograd_ops``), the clipping and PyTorch's functional Adam (``torch.optim.adam.adam``,
   the routine ``Adam.step`` runs) updating the parameters and the optimizer's own state tensors
   in place. With tiny networks and minibatches of 64 the cost is all per-call overhead, so one
-  graph instead of a forward graph + autograd engine + optimizer calls is 2.2x faster per
-  minibatch (1.36 -> 0.61 ms on this 2-core machine). The ``torch.optim.Adam`` object stays
+  graph instead of a forward graph + autograd engine + optimizer calls is about twice as fast
+  per minibatch (docs/benchmarks.md). The ``torch.optim.Adam`` object stays
   the source of truth: its state is initialised up front in the layout ``Adam.step`` uses, so
   checkpoints, ``load_state_dict`` and the eager path all see the same optimizer.
 

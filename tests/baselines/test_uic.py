@@ -1,5 +1,6 @@
 """Tests of the switched UIC baseline: plants, the shipped controller set, the batched policy and
-nonlinear closed-loop flights in the native env (issue 5).
+nonlinear closed-loop flights in the native env (docs/uic.md, "Flights, design search,
+departures").
 
 The shipped set (``cz150_marl/baselines/data/uic_controllers.npz``) is rebuilt by
 ``python -m cz150_marl.baselines.uic synthesize``; these tests only load it.
@@ -438,7 +439,7 @@ def _fly(config, condition: str, seeds: torch.Tensor, patterns: torch.Tensor | N
 
     class Counting:
         uses_context = True
-        clip_action = pol.clip_action  # the UIC is limited by SPEC 1 only
+        clip_action = pol.clip_action  # the UIC is limited by the command limits only
 
         def reset(self, mask: torch.Tensor) -> None:
             pol.reset(mask)

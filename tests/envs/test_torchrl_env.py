@@ -96,8 +96,8 @@ def test_out_of_range_actions_are_clipped():
 
 
 def test_fixed_aircraft_without_clip_is_limited_by_spec1_only():
-    """A fixed aircraft policy with ``clip_action = False`` (the UIC) reaches the SPEC 1 command
-    limits beyond the half range; with the default it is clipped to [-1, 1] like any agent."""
+    """A fixed aircraft policy with ``clip_action = False`` (the UIC) reaches the command limits
+    beyond the half range; with the default it is clipped to [-1, 1] like any agent."""
     class Big:
         def __init__(self, clip):
             self.clip_action = clip

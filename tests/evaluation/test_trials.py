@@ -200,8 +200,9 @@ def test_example_falls_back_without_adversary(tmp_path):
 
 
 def test_unclipped_policy_reaches_limits_and_effort_counts_applied_command():
-    """A policy with ``clip_action = False`` (the UIC) is limited by SPEC 1 only: its aileron
-    command goes past the half range to the limit, and the effort counts what was applied."""
+    """A policy with ``clip_action = False`` (the UIC) is limited by the command limits only: its
+    aileron command goes past the half range to the limit, and the effort counts what was
+    applied."""
     core = make_core(EnvConfig(), "none")
     seeds = trial_seeds(3, 40)
     clipped = run_trials(core, ConstantPolicy([0.0, 3.0, 0.0, 0.0]), seeds, batch_size=3)

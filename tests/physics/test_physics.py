@@ -1,8 +1,8 @@
 """Physics core: batching, symmetry, kinematics, aerodynamics, actuators, density and RK4.
 
 Reference values are computed here independently, in plain numpy / Python floats, from the
-formulas printed in the paper (section II-C and Appendix A) and SPEC 1, not by calling the
-library's helpers.
+formulas printed in the paper (section II-C and Appendix A) and the settings of
+docs/modelling.md, "Aircraft model", not by calling the library's helpers.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from cz150_marl.trim import TrimError, trim
 F64 = torch.float64
 PARAMS = AircraftParams()
 
-# Mirror image in the body x-z plane: y, v, phi, psi, p, r, dA, dR change sign (SPEC 1 order
+# Mirror image in the body x-z plane: y, v, phi, psi, p, r, dA, dR change sign (state order
 # x y z u v w phi theta psi p q r dE dA dR dT).
 MIRROR = torch.tensor(
     [1, -1, 1, 1, -1, 1, -1, 1, -1, -1, 1, -1, 1, -1, -1, 1], dtype=F64
@@ -299,7 +299,7 @@ def test_rk4_global_error_is_fourth_order():
 def test_air_density_isa_at_field_elevation():
     h = torch.tensor([0.0, 100.0, -630.0, 500.0], dtype=F64)
     rho = air_density(h, PARAMS)
-    # SPEC 1: rho(0) = 1.225 (1 - 2.25577e-5 * 630)^4.2559 = 1.1526.
+    # docs/modelling.md, "Aircraft model": rho(0) = 1.225 (1 - 2.25577e-5 * 630)^4.2559 = 1.1526.
     assert rho[0].item() == pytest.approx(1.1526, abs=1e-4)
     assert rho[0].item() == pytest.approx(1.225 * (1 - 2.25577e-5 * 630.0) ** 4.2559, rel=1e-14)
     assert rho[2].item() == pytest.approx(1.225, rel=1e-14)  # h = -H0 is sea level
@@ -408,7 +408,7 @@ PT = dict(V=20.0, alpha=0.1, beta=0.05, p=0.2, q=-0.1, r=0.05, dE=0.05, dA=-0.02
 
 
 def _hand_coefficients(pt: dict, j0: float = 2.0) -> list[float]:
-    """Appendix A formulas with Table VI values, J = dT D / V - J0 (SPEC 1)."""
+    """Appendix A formulas with Table VI values, J = dT D / V - J0 (docs/modelling.md)."""
     b, c, d = 2.12, 0.320, 0.406
     ph = pt["p"] * b / (2 * pt["V"])
     qh = pt["q"] * c / (2 * pt["V"])
@@ -447,7 +447,7 @@ def test_aero_coefficients_by_hand():
 
 def _hand_derivative(x: np.ndarray, u: np.ndarray, wind: np.ndarray, gust: np.ndarray,
                      dc: np.ndarray) -> np.ndarray:
-    """The full SPEC 1 / paper 6DOF right-hand side in numpy."""
+    """The full 6DOF right-hand side of the paper and docs/modelling.md in numpy."""
     m, S, b, c = 4.90, 0.680, 2.12, 0.320
     J = np.array([[0.546, 0, -0.066], [0, 0.430, 0], [-0.066, 0, 0.801]])
     phi, theta, psi = x[6:9]
@@ -512,7 +512,7 @@ def test_delta_c_scales_into_forces_and_moments():
 
 
 # ---------------------------------------------------------------------------------------------
-# the printed propeller term (SPEC 1)
+# the printed propeller term (docs/modelling.md, "Aircraft model")
 # ---------------------------------------------------------------------------------------------
 
 
@@ -533,8 +533,8 @@ def test_printed_propeller_formula_has_no_usable_trim():
 
 def test_printed_propeller_formula_needs_backwards_motor_when_descending():
     """Widen the throttle PWM range (so negative motor speeds are admissible) to see the
-    printed formula's trims: straight flight ~2.4 rev/s (2.2 at sea-level density, SPEC 1's
-    number), and descending needs the motor turning backwards."""
+    printed formula's trims: straight flight ~2.4 rev/s (2.2 at sea-level density, the
+    number in docs/modelling.md), and descending needs the motor turning backwards."""
     act = dataclasses.replace(PARAMS.actuators, pwm_limits_throttle=(-3.0, 1.0))
     printed = AircraftParams(j0=0.0, actuators=act)
     level = trim(0.0, 0.0, params=printed)
@@ -543,6 +543,7 @@ def test_printed_propeller_formula_needs_backwards_motor_when_descending():
     assert descent.delta_cmd[3] < 0.0
     sea_level = trim(0.0, 0.0, params=printed.replace(field_elevation=0.0))
     assert round(float(sea_level.delta_cmd[3]), 1) == 2.2
-    # With the centring J0 = 2 the same widened limits give the ~106 rev/s trim of SPEC 2.
+    # With the centring J0 = 2 the same widened limits give the ~106 rev/s trim of
+    # docs/modelling.md, "Trims and paths".
     centred = trim(0.0, 0.0, params=PARAMS.replace(actuators=act))
     assert centred.delta_cmd[3] == pytest.approx(105.89, abs=0.005)

@@ -1,4 +1,4 @@
-"""Trims (paper III-B, SPEC 2): residuals, check values, admissibility, steadiness, caching.
+"""Trims (paper III-B): residuals, check values, admissibility, steadiness, caching.
 
 Each trim is re-verified here with the model itself (``state_derivative``), not only through the
 residual the solver reports, and the steady motions are flown open loop with ``simulate``.
@@ -65,7 +65,8 @@ def test_ref_grid_trims_solve_below_tolerance(kappa, gamma):
 
 
 def test_straight_and_level_check_values():
-    """SPEC 2 check values, to the printed digits (half a unit in the last digit)."""
+    """Check values of docs/modelling.md, "Trims and paths", to the printed digits (half a unit
+    in the last digit)."""
     tr = trim(0.0, 0.0)
     assert tr.alpha == pytest.approx(0.0601, abs=5e-5)
     assert tr.phi == pytest.approx(-0.0784, abs=5e-5)  # C_Y0 banks the aircraft slightly left
@@ -80,7 +81,8 @@ def test_straight_and_level_check_values():
 
 
 def test_all_con_trims_need_admissible_throttle():
-    """SPEC 1: all 25 trims need 60-128 rev/s, i.e. throttle PWM 0.10-0.73 (printed digits)."""
+    """All 25 trims need 60-128 rev/s, i.e. throttle PWM 0.10-0.73 (printed digits of
+    docs/modelling.md, "Aircraft model")."""
     pwm, dt = [], []
     for k, g in CON_GRID:
         tr = trim(k, g)
