@@ -40,8 +40,9 @@ class Sb3AircraftVecEnv(VecEnv):
         assert self._actions is not None, "step_async first"
         obs, reward, term, trunc, info = self.engine.step(self._actions)
         done = term | trunc
-        infos: list[dict[str, Any]] = [{k: v[i] for k, v in info.items()}
-                                       for i in range(self.num_envs)]
+        rows = zip(*info.values(), strict=True)  # per env: its row of every INFO_KEYS array
+        keys = list(info)
+        infos: list[dict[str, Any]] = [dict(zip(keys, r, strict=True)) for r in rows]
         if done.any():
             idx = np.flatnonzero(done)
             for i in idx:

@@ -37,9 +37,10 @@ from typing import Any
 
 import torch
 
-from cz150_marl.envs.core import GameCore
+from cz150_marl.envs.core import INFO_KEYS, GameCore
 
-__all__ = ["AotStep", "aot_enabled", "cache_dir", "build_package", "package_path"]
+__all__ = ["AotStep", "aot_enabled", "cache_dir", "build_package", "package_path",
+           "pack_outputs", "PACKED"]
 
 log = logging.getLogger(__name__)
 _PKG_ROOT = Path(__file__).resolve().parents[1]
@@ -91,6 +92,22 @@ _SOURCE_DIGEST: str | None = None
 
 
 KINDS = ("step", "fresh")
+#: bump when what a package computes changes outside the physics (e.g. its outputs)
+_FORMAT = 2
+#: key of the step output that holds :func:`pack_outputs` (compiled step only)
+PACKED = "packed"
+
+
+def pack_outputs(out: dict[str, torch.Tensor], agents: tuple[str, ...] | list[str]
+                 ) -> torch.Tensor:
+    """(B, n) float32: each agent's observation then every ``INFO_KEYS`` entry, flattened.
+
+    What the numpy adapters hand out, in one tensor: the compiled step computes it in its graph,
+    so a batch-of-one step needs one transfer instead of one per key.
+    """
+    b = out["path_error"].shape[0]
+    parts = [out[k].reshape(b, -1).to(torch.float32) for k in (*agents, *INFO_KEYS)]
+    return torch.cat(parts, 1)
 
 
 def package_path(core: GameCore, batch: int, kind: str = "step") -> Path:
@@ -101,7 +118,7 @@ def package_path(core: GameCore, batch: int, kind: str = "step") -> Path:
     if _SOURCE_DIGEST is None:
         _SOURCE_DIGEST = _source_digest()
     key = repr((core.cfg, core.params, int(batch), str(core.dtype), torch.__version__,
-                platform.machine(), _SOURCE_DIGEST))
+                platform.machine(), _SOURCE_DIGEST, _FORMAT))
     digest = hashlib.sha256(key.encode()).hexdigest()[:24]
     return cache_dir() / "aot" / f"{kind}_b{batch}_{digest}.pt2"
 
@@ -113,8 +130,11 @@ class _StepModule(torch.nn.Module):
 
     def forward(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
                 adversary_action: torch.Tensor) -> Any:
-        return self.core._step(state, aircraft_action,
-                               adversary_action if self.adversarial else None)
+        new, out = self.core._step(state, aircraft_action,
+                                   adversary_action if self.adversarial else None)
+        out = dict(out)
+        out[PACKED] = pack_outputs(out, self.core.agents)
+        return new, out
 
 
 class _FreshModule(torch.nn.Module):

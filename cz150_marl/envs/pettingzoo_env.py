@@ -20,7 +20,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from cz150_marl.aircraft import AircraftParams
-from cz150_marl.envs.aot import AotStep
+from cz150_marl.envs.aot import PACKED, AotStep, pack_outputs
 from cz150_marl.envs.channels import (
     ADVERSARY_OBS_NAMES,
     GAMMA_SCALE,
@@ -277,7 +277,8 @@ class Cz150ParallelEnv(ParallelEnv):
         self._seed: int | None = None
         self._episode = -1
         self._state: dict[str, torch.Tensor] | None = None
-        self._flown: list[np.ndarray] = []
+        self._flown: list[torch.Tensor] = []
+        self._layout: list[tuple[str, int, int, bool]] | None = None
         self._viewer: Any = None
 
     # ----------------------------------------------------------------- spaces
@@ -318,12 +319,28 @@ class Cz150ParallelEnv(ParallelEnv):
         return out
 
     def _numpy_out(self, out: Mapping[str, torch.Tensor]) -> tuple[dict, dict]:
-        """Observations and the INFO_KEYS infos of env 0 as float32 numpy, one copy each."""
-        obs = {a: out[a][0].to(torch.float32).cpu().numpy() for a in self.possible_agents}
-        info = {}
-        for k, shape in INFO_KEYS.items():
-            v = out[k][0].to(torch.float32).cpu().numpy()
-            info[k] = v[()] if shape == () else v
+        """Observations and the INFO_KEYS infos of env 0 as float32 numpy.
+
+        One packed tensor (:func:`~cz150_marl.envs.aot.pack_outputs`, computed inside the
+        compiled step) and one transfer for all of them; each entry is a slice of that fresh
+        buffer (scalars as numpy float32).
+        """
+        if self._layout is None:  # the order of pack_outputs
+            names = [*self.possible_agents, *INFO_KEYS]
+            sizes = [int(np.prod(out[k].shape[1:])) for k in names]
+            ends = np.cumsum(sizes).tolist()
+            self._layout = [(k, e - n, e, k in INFO_KEYS and INFO_KEYS[k] == ())
+                            for k, n, e in zip(names, sizes, ends, strict=True)]
+        flat = out.get(PACKED)  # the compiled step packs them in its graph
+        if flat is None:
+            flat = pack_outputs(out, self.possible_agents)
+        flat = flat.cpu().numpy()[0]
+        obs, info = {}, {}
+        for k, a, b, scalar in self._layout:
+            if k in INFO_KEYS:
+                info[k] = flat[a] if scalar else flat[a:b]
+            else:
+                obs[k] = flat[a:b]
         return obs, info
 
     def _infos(self, info: dict[str, Any], agents: list[str]) -> dict[str, dict[str, Any]]:
@@ -332,7 +349,7 @@ class Cz150ParallelEnv(ParallelEnv):
 
     def _record_position(self) -> None:
         assert self._state is not None
-        self._flown.append(self._state["x"][0, 0:3].to(torch.float64).cpu().numpy())
+        self._flown.append(self._state["x"][0, 0:3])  # a view; converted when asked for
 
     # ------------------------------------------------------------ reset / step
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
@@ -423,7 +440,9 @@ class Cz150ParallelEnv(ParallelEnv):
 
     def flown_positions(self) -> np.ndarray:
         """(M, 3) NED positions [m] flown so far in this episode (reset included)."""
-        return np.stack(self._flown) if self._flown else np.zeros((0, 3))
+        if not self._flown:
+            return np.zeros((0, 3))
+        return torch.stack(self._flown).to(torch.float64).cpu().numpy()
 
     def render(self) -> np.ndarray | None:
         """Picture of the path flown so far against the reference (see ``render_mode``)."""

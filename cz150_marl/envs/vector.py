@@ -33,7 +33,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from cz150_marl.aircraft import AircraftParams
-from cz150_marl.envs.aot import AotStep
+from cz150_marl.envs.aot import PACKED, AotStep, pack_outputs
 from cz150_marl.envs.config import EnvConfig, env_config_from_dict
 from cz150_marl.envs.core import INFO_KEYS, GameCore
 
@@ -78,6 +78,7 @@ class BatchedAircraft:
         self.adversary = adversary
         self._step = AotStep(self.core, num_envs, enabled=fast)
         self.obs_dim = self.core.obs_dim["aircraft"]
+        self._info_start = sum(self.core.obs_dim[g] for g in self.core.agents)
         self.act_dim = self.core.act_dim["aircraft"]
         self._zero_adv = torch.zeros(num_envs, self.core.act_dim["adversary"],
                                      dtype=self.core.dtype)
@@ -126,9 +127,17 @@ class BatchedAircraft:
                 b = torch.as_tensor(adv).to(self.core.dtype)
         self.state, out = self._step(self.state, a, b)
         self.adv_obs = out["adversary"]
-        return (self._np(out["aircraft"]), self._np(out["reward"]),
-                out["terminated"].numpy().copy(), out["truncated"].numpy().copy(),
-                self._np_info(out))
+        flat = out.get(PACKED)  # observations + infos, packed inside the compiled step
+        if flat is None:
+            flat = pack_outputs(out, self.core.agents)
+        flat = flat.numpy()
+        info, col = {}, self._info_start
+        for k, shape in INFO_KEYS.items():
+            end = col + int(np.prod(shape))
+            info[k] = flat[:, col] if shape == () else flat[:, col:end]
+            col = end
+        return (flat[:, :self.obs_dim], self._np(out["reward"]),
+                out["terminated"].numpy().copy(), out["truncated"].numpy().copy(), info)
 
     def reset_done(self, done: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Start the next episode of the envs where ``done`` (N,) is true; returns the new
@@ -159,9 +168,17 @@ class BatchedAircraft:
     def _np(t: torch.Tensor) -> np.ndarray:
         return t.to(torch.float32).numpy().copy()
 
-    @staticmethod
-    def _np_info(out: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
-        return {k: out[k].to(torch.float32).numpy().copy() for k in INFO_KEYS}
+    def _np_info(self, out: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
+        """The INFO_KEYS entries as float32 (N, ...) arrays: one concatenation, one transfer."""
+        n = out["path_error"].shape[0]
+        flat = torch.cat([out[k].reshape(n, -1) for k in INFO_KEYS], 1)
+        flat = flat.to(torch.float32).numpy()
+        info, a = {}, 0
+        for k, shape in INFO_KEYS.items():
+            b = a + int(np.prod(shape))
+            info[k] = flat[:, a] if shape == () else flat[:, a:b]
+            a = b
+        return info
 
 
 class AircraftVectorEnv(VectorEnv):
