@@ -14,9 +14,14 @@ same size as ours, so both stacks pay for the opponent's inference), 8 envs in a
 ``n_steps=2048, batch_size=64, n_epochs=10``; one ``learn(16384)`` is timed and doubled (the
 two RARL phases cost the same).
 
+Long-run mode (``--iterations N``): our trainer alone for N iterations; prints the mean
+collection and update seconds of the first and last deciles of iterations (a flat run has the
+same figures in both) and the growth of live Python objects and of resident memory between them.
+
 Usage:
     python benchmarks/bench_train.py [--iters 2] [--no-sb3] [--json] [hydra overrides ...]
     python benchmarks/bench_train.py train.compile_update=false       # eager update
+    python benchmarks/bench_train.py --iterations 200 [--json] [hydra overrides ...]
 """
 
 from __future__ import annotations
@@ -53,6 +58,62 @@ def ours(iters: int, overrides: list[str]) -> dict[str, float]:
             "total_s": total, "frames": run_cfg.train.n_envs * run_cfg.ppo.n_steps}
 
 
+def long_run(iterations: int, overrides: list[str]) -> dict[str, float]:
+    """First vs last decile of per-iteration times over ``iterations`` iterations."""
+    import csv
+    import gc
+    import resource
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from cz150_marl.training.config import run_config_from_dict
+    from cz150_marl.training.rarl import Trainer
+
+    with initialize_config_dir(str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[f"train.n_iter={iterations}",
+                                           "logging.progress=false",
+                                           "logging.tensorboard=false", *overrides])
+    run_cfg = run_config_from_dict(OmegaConf.to_container(cfg, resolve=True))
+    objects: list[int] = []
+    rss: list[float] = []
+
+    class Probe(Trainer):
+        def _log(self, row):  # one sample per iteration
+            super()._log(row)
+            objects.append(len(gc.get_objects()))
+            rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        Probe(run_cfg, tmp).run()
+        with open(Path(tmp) / "metrics.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+
+    def per_iter(suffix: str) -> np.ndarray:
+        return np.array([sum(float(v) for k, v in r.items() if k.endswith(suffix) and v)
+                         for r in rows])
+
+    collect, update = per_iter("/collect_s"), per_iter("/update_s")
+    episodes = per_iter("/episodes")  # finished episodes = resets inside the collection
+    k = max(1, len(rows) // 10)
+    first, last = slice(1, 1 + k), slice(len(rows) - k, len(rows))  # skip the compile iteration
+    # seconds per reset: least-squares slope of collection time on the number of resets
+    x, y = episodes[1:], collect[1:]
+    slope = float(np.polyfit(x, y, 1)[0]) if len(x) > 2 and np.ptp(x) > 0 else float("nan")
+    return {"iterations": len(rows),
+            "episodes_first_decile": float(episodes[first].mean()),
+            "episodes_last_decile": float(episodes[last].mean()),
+            "collect_s_per_episode": slope,
+            "collect_first_decile_s": float(collect[first].mean()),
+            "collect_last_decile_s": float(collect[last].mean()),
+            "update_first_decile_s": float(update[first].mean()),
+            "update_last_decile_s": float(update[last].mean()),
+            "python_objects_first": int(np.mean(objects[first])),
+            "python_objects_last": int(np.mean(objects[last])),
+            "max_rss_first_mb": float(np.mean(rss[first])),
+            "max_rss_last_mb": float(np.mean(rss[last]))}
+
+
 class _FrozenMLP:
     """Random 64-64 tanh MLP: the frozen adversary of the SB3 run (numpy, float32)."""
 
@@ -81,7 +142,7 @@ def sb3(n_envs: int = 8, n_steps: int = 2048, compile: bool = True) -> float | N
     from cz150_marl.envs.gym_env import AircraftGymEnv
 
     torch.set_num_threads(1)  # as ours (train.num_threads); SB3's own default would oversubscribe
-    venv = DummyVecEnv([lambda i=i: AircraftGymEnv(_FrozenMLP(19, 6, i), compile_core=compile,
+    venv = DummyVecEnv([lambda i=i: AircraftGymEnv(_FrozenMLP(19, 6, i), fast=compile,
                                                    uncertainty="adversarial")
                         for i in range(n_envs)])
     if compile:  # pay the compile outside the timing, as for ours
@@ -103,8 +164,26 @@ def main() -> None:
     ap.add_argument("--sb3-only", action="store_true", help="only the SB3 side")
     ap.add_argument("--sb3-eager", action="store_true", help="SB3's env core not compiled")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--iterations", type=int, default=None,
+                    help="long-run mode: first vs last decile over this many iterations")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for our trainer")
     args = ap.parse_args()
+    if args.iterations is not None:
+        res = long_run(args.iterations, args.overrides)
+        if args.json:
+            print(json.dumps(res))
+            return
+        print(f"{res['iterations']} iterations, first vs last decile (per iteration):")
+        for name in ("collect", "update"):
+            print(f"  {name}: {res[f'{name}_first_decile_s']:.3f} s -> "
+                  f"{res[f'{name}_last_decile_s']:.3f} s")
+        print(f"  finished episodes (= resets): {res['episodes_first_decile']:.0f} -> "
+              f"{res['episodes_last_decile']:.0f}; collection s per reset (fit): "
+              f"{res['collect_s_per_episode']:.2e}")
+        print(f"  live Python objects: {res['python_objects_first']} -> "
+              f"{res['python_objects_last']}; max RSS {res['max_rss_first_mb']:.0f} -> "
+              f"{res['max_rss_last_mb']:.0f} MB")
+        return
     if args.sb3_only:
         sb = sb3(compile=not args.sb3_eager)
         print(json.dumps({"sb3_iteration_s": sb}) if args.json else f"SB3: {sb} s per iteration")

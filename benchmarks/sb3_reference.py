@@ -58,7 +58,7 @@ def sb3(iters: int, n_envs: int, n_steps: int, seed: int):
     from cz150_marl.envs.gym_env import AircraftGymEnv
 
     torch.set_num_threads(1)
-    venv = DummyVecEnv([lambda: AircraftGymEnv(uncertainty="stochastic", compile_core=True,
+    venv = DummyVecEnv([lambda: AircraftGymEnv(uncertainty="stochastic",
                                                observation=SHARED["observation"])
                         for _ in range(n_envs)])
     venv.seed(seed)
