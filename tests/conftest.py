@@ -21,3 +21,70 @@ def _no_background_compiles(monkeypatch):
     """Eager single / vector envs in the suite (``CZ150_AOT=0``): no test starts a background
     compile or depends on what the user's cache holds. tests/envs/test_aot.py turns it on."""
     monkeypatch.setenv("CZ150_AOT", "0")
+
+
+# ---------------------------------------------------------------- AOT packages for test_aot.py
+# Compiling the batch-of-one packages takes ~2 min. The suite runs in one process, so the
+# compile runs in a background process from the end of collection, on the second core, while
+# the other tests run; tests/envs/test_aot.py is moved to the end and waits for it.
+_AOT_BUILD: dict = {}
+_AOT_SCRIPT = (
+    "import torch; torch.set_num_threads(1)\n"
+    "from cz150_marl.envs import aot\n"
+    "from cz150_marl.envs.core import GameCore\n"
+    "core = GameCore()\n"
+    "for kind in aot.KINDS:\n"
+    "    aot.build_package(core, 1, kind=kind)\n"
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    aot_items = [it for it in items if "test_aot.py" in it.nodeid]
+    if not aot_items:
+        return
+    items[:] = [it for it in items if it not in aot_items] + aot_items
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    root = tempfile.mkdtemp(prefix="cz150_aot_test_")
+    env = dict(os.environ, CZ150_CACHE_DIR=root, CZ150_AOT="1")
+    log = open(os.path.join(root, "build.log"), "w")  # noqa: SIM115 (closed at session end)
+    _AOT_BUILD.update(root=root, log=log, proc=subprocess.Popen(
+        [sys.executable, "-c", _AOT_SCRIPT], env=env, stdout=log, stderr=subprocess.STDOUT))
+
+
+def pytest_sessionfinish(session, exitstatus):
+    proc = _AOT_BUILD.get("proc")
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+    if _AOT_BUILD.get("log") is not None:
+        import shutil
+
+        _AOT_BUILD["log"].close()
+        shutil.rmtree(_AOT_BUILD["root"], ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def aot_cache_dir():
+    """The cache directory holding the default config's batch-of-one packages (waits for the
+    background build started at collection; builds here if it was not started)."""
+    from pathlib import Path
+
+    if "proc" not in _AOT_BUILD:
+        import tempfile
+
+        from cz150_marl.envs import aot
+        from cz150_marl.envs.core import GameCore
+
+        root = Path(tempfile.mkdtemp(prefix="cz150_aot_test_"))
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setenv("CZ150_CACHE_DIR", str(root))
+            for kind in aot.KINDS:
+                aot.build_package(GameCore(), 1, kind=kind)
+        return root
+    rc = _AOT_BUILD["proc"].wait(timeout=1800)
+    root = Path(_AOT_BUILD["root"])
+    assert rc == 0, (root / "build.log").read_text()[-3000:]
+    return root

@@ -15,16 +15,9 @@ pytestmark = pytest.mark.slow  # subprocess runs / compiles: pytest -m 'not slow
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    """One compiled batch-of-one package for the module (the compile takes ~1 min)."""
-    root = tmp_path_factory.mktemp("aot_cache")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CZ150_CACHE_DIR", str(root))
-        mp.setenv("CZ150_AOT", "1")
-        env = parallel_env()
-        for kind in aot.KINDS:
-            aot.build_package(env.core, 1, kind=kind)
-    return root
+def cache(aot_cache_dir):
+    """The default config's batch-of-one packages (compiled once per session, conftest.py)."""
+    return aot_cache_dir
 
 
 @pytest.fixture
