@@ -190,3 +190,19 @@ def env_config_from_dict(data: dict[str, Any]) -> EnvConfig:
                 raise ValueError(f"unknown env.{name} config key(s): {sorted(bad)}")
             data[name] = cls(**_tuples(sub))
     return EnvConfig(**_tuples(data))
+
+
+def config_from_options(options: dict[str, Any]) -> tuple[EnvConfig, Any]:
+    """``(EnvConfig, aircraft)`` from env-constructor keywords: ``config=`` or EnvConfig fields
+    (not both), plus ``aircraft=`` (None = the default aircraft). Other keys are the caller's
+    to pop first.
+    """
+    options = dict(options)
+    aircraft = options.pop("aircraft", None)
+    config = options.pop("config", None)
+    if config is None:
+        config = env_config_from_dict(options)
+    elif options:
+        raise ValueError(f"pass either config= or EnvConfig fields, not both (got "
+                         f"{sorted(options)})")
+    return config, aircraft

@@ -30,7 +30,7 @@ from cz150_marl.envs.channels import (
     TRACKING_UNITS,
     aircraft_obs_names,
 )
-from cz150_marl.envs.config import EnvConfig, env_config_from_dict
+from cz150_marl.envs.config import EnvConfig, config_from_options
 from cz150_marl.envs.core import INFO_KEYS, GameCore
 
 __all__ = ["Cz150ParallelEnv", "parallel_env", "space_tables", "ENV_NAME"]
@@ -495,16 +495,10 @@ def parallel_env(**options: Any) -> Cz150ParallelEnv:
         >>> obs, rewards, terminations, truncations, infos = env.step(actions)
     """
     options = dict(options)
-    aircraft = options.pop("aircraft", None)
     render_mode = options.pop("render_mode", None)
     device = options.pop("device", "cpu")
     fast = options.pop("fast", True)
-    config = options.pop("config", None)
-    if config is None:
-        config = env_config_from_dict(options)
-    elif options:
-        raise ValueError(f"pass either config= or EnvConfig fields, not both (got "
-                         f"{sorted(options)})")
+    config, aircraft = config_from_options(options)
     return Cz150ParallelEnv(config, aircraft, render_mode, device, fast)
 
 

@@ -32,27 +32,14 @@ import torch
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from cz150_marl.aircraft import AircraftParams
 from cz150_marl.envs.aot import PACKED, AotStep, pack_outputs
-from cz150_marl.envs.config import EnvConfig, env_config_from_dict
+from cz150_marl.envs.config import config_from_options
 from cz150_marl.envs.core import INFO_KEYS, GameCore
 
 __all__ = ["AircraftVectorEnv", "BatchedAircraft", "make_sb3_vec_env"]
 
 #: ``adversary(obs (N, 19) float32) -> (N, 6)`` actions in [-1, 1]
 BatchedAdversary = Callable[[np.ndarray], Any]
-
-
-def _config(options: dict[str, Any]) -> tuple[EnvConfig, AircraftParams | None]:
-    options = dict(options)
-    aircraft = options.pop("aircraft", None)
-    config = options.pop("config", None)
-    if config is None:
-        config = env_config_from_dict(options)
-    elif options:
-        raise ValueError(f"pass either config= or EnvConfig fields, not both (got "
-                         f"{sorted(options)})")
-    return config, aircraft
 
 
 class BatchedAircraft:
@@ -68,7 +55,7 @@ class BatchedAircraft:
                  fast: bool = True, **options: Any) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        cfg, aircraft = _config(options)
+        cfg, aircraft = config_from_options(options)
         self.core = GameCore(cfg, aircraft)
         self.n = num_envs
         self.adversarial = cfg.uncertainty == "adversarial"
