@@ -1,1 +1,1 @@
-"""Model-based baseline controllers (switched UIC output feedback, see :mod:`.uic_synthesis`)."""
+"""Model-based baseline controllers (switched UIC output feedback, see :mod:`.uic`)."""

@@ -15,22 +15,16 @@ import pytest
 import torch
 
 from cz150_marl.baselines.uic import DEFAULT_SET, SwitchedUIC, load_controller_set, load_uic_policy
-from cz150_marl.baselines.uic_plants import (
+from cz150_marl.baselines.uic.certification import certificate_level, lower_bound, verify
+from cz150_marl.baselines.uic.plants import (
     MEAS_NAMES,
     UIC_STATE_NAMES,
     Z_NAMES,
     build_plant,
     lambda_matrix,
 )
-from cz150_marl.baselines.uic_synthesis import (
-    Plant,
-    UICController,
-    certificate_level,
-    closed_loop,
-    lower_bound,
-    synthesize,
-    verify,
-)
+from cz150_marl.baselines.uic.synthesis import synthesize
+from cz150_marl.baselines.uic.systems import Plant, UICController, closed_loop
 from cz150_marl.paths import GAMMA_CON, K_CON
 
 needs_set = pytest.mark.skipif(not DEFAULT_SET.exists(), reason="shipped UIC set not built")
@@ -103,7 +97,7 @@ def test_delta_c_disturbance_channels() -> None:
 def test_design_options_noise_factor_and_pwm_surface_units() -> None:
     """noise_factors scales one measurement's noise weight; surface_units="pwm" expresses the
     surface states per ms of PWM (the authors' units), leaving the input-output map alone."""
-    from cz150_marl.baselines.uic_plants import surface_scales
+    from cz150_marl.baselines.uic.plants import surface_scales
     from cz150_marl.trim import trim
 
     p0, info0 = build_plant(0.02, 0.0)
@@ -134,7 +128,7 @@ def test_design_options_noise_factor_and_pwm_surface_units() -> None:
         build_plant(0.0, 0.0, surface_units="deg")
 
     # z_weights replaces single performance weights: only that row of C1 (and D11) changes
-    from cz150_marl.baselines.uic_plants import Z_NAMES, Z_WEIGHTS
+    from cz150_marl.baselines.uic.plants import Z_NAMES, Z_WEIGHTS
 
     p3, _ = build_plant(0.02, 0.0, z_weights={"p": 1.0, "dA": 2.0})
     for name, w in (("p", 1.0), ("dA", 2.0)):
@@ -151,36 +145,37 @@ def test_design_options_noise_factor_and_pwm_surface_units() -> None:
 
 def test_cli_accepts_negative_grid_points(tmp_path, monkeypatch) -> None:
     """``--models -0.012,0`` is a value, not an option flag (argparse alone would reject it)."""
-    from cz150_marl.baselines import uic
+    from cz150_marl.baselines.uic import cli
 
     seen = {}
 
     def fake(args):
-        seen.update(models=uic._parse_models(args.models),
-                    noise=uic._parse_noise_factors(args.noise_factor),
-                    z=uic._parse_z_weights(args.z_weight))
+        seen.update(models=cli._parse_models(args.models),
+                    noise=cli._parse_noise_factors(args.noise_factor),
+                    z=cli._parse_z_weights(args.z_weight))
         return 0
 
-    monkeypatch.setattr(uic, "_cmd_synthesize", fake)
-    assert uic.main(["synthesize", "--out", str(tmp_path), "--models", "-0.012,0",
+    monkeypatch.setattr(cli, "_cmd_synthesize", fake)
+    assert cli.main(["synthesize", "--out", str(tmp_path), "--models", "-0.012,0",
                      "0.02,-0.21", "--noise-factor", "psi=3", "--z-weight", "p=1",
                      "--z-weight", "r=2"]) == 0
     assert [(m[2], m[3]) for m in seen["models"]] == [(-0.012, 0.0), (0.02, -0.21)]
     assert seen["noise"] == {"psi": 3.0}
     assert seen["z"] == {"p": 1.0, "r": 2.0}
     with pytest.raises(SystemExit):
-        uic._parse_noise_factors(["psi"])
+        cli._parse_noise_factors(["psi"])
     with pytest.raises(SystemExit, match="z-weight"):
-        uic._parse_z_weights(["q=0"])
+        cli._parse_z_weights(["q=0"])
 
 
 def test_cli_design_defaults_are_the_shipped_design(tmp_path, monkeypatch) -> None:
     """``synthesize`` without design flags rebuilds the shipped set's design; ``--paper-design``
     gives the appendix's; explicit items apply on top of either."""
     from cz150_marl.baselines import uic
+    from cz150_marl.baselines.uic import cli, design
 
     seen = []
-    monkeypatch.setattr(uic, "_cmd_synthesize", lambda a: seen.append(uic._design_options(a)) or 0)
+    monkeypatch.setattr(cli, "_cmd_synthesize", lambda a: seen.append(cli._design_options(a)) or 0)
     base = ["synthesize", "--out", str(tmp_path)]
     assert uic.main(base) == 0
     assert uic.main(base + ["--paper-design"]) == 0
@@ -198,14 +193,14 @@ def test_cli_design_defaults_are_the_shipped_design(tmp_path, monkeypatch) -> No
     assert tweaked["z_weights"] == {**uic.DESIGN_Z_WEIGHTS, "dR": 2.0}
     assert tweaked["noise_factors"] == {"psi": 1.0}
     assert at["z_weights_at"] == {(-0.02, 0.21): {"p": 3.0}, (0.0, 0.0): {"dA": 4.0}}
-    design = uic._plant_options(at)
-    assert design["z_weights_at"] == {"-0.02,0.21": {"p": 3.0}, "0,0": {"dA": 4.0}}
-    assert uic._resolve_plant_options(design, -0.02, 0.21)["z_weights"] == {
+    opts = design._plant_options(at)
+    assert opts["z_weights_at"] == {"-0.02,0.21": {"p": 3.0}, "0,0": {"dA": 4.0}}
+    assert design._resolve_plant_options(opts, -0.02, 0.21)["z_weights"] == {
         **uic.DESIGN_Z_WEIGHTS, "p": 3.0}
-    assert uic._resolve_plant_options(design, 0.02, 0.21)["z_weights"] == uic.DESIGN_Z_WEIGHTS
+    assert design._resolve_plant_options(opts, 0.02, 0.21)["z_weights"] == uic.DESIGN_Z_WEIGHTS
     # the shipped set was designed with exactly these defaults, every model alike
     cs = uic.load_controller_set()
-    assert cs["meta"]["plant_options"] == uic._plant_options(shipped)
+    assert cs["meta"]["plant_options"] == design._plant_options(shipped)
     for m in range(len(cs["kappa"])):
         assert uic.model_plant_options(cs, m)["z_weights"] == uic.DESIGN_Z_WEIGHTS
     with pytest.raises(SystemExit, match="not a grid point"):
@@ -220,7 +215,8 @@ def _fake_part(parts, i: int, j: int, kappa: float, gamma: float, design: dict) 
     """A part file as ``synthesize`` writes it, with 1-state placeholder matrices."""
     import json
 
-    from cz150_marl.baselines import uic
+    from cz150_marl.baselines.uic import controller_set
+    from cz150_marl.baselines.uic.design import _resolve_plant_options
 
     ver = {"ok": True, "ok_level": True, "ok_stable": True, "ok_lower": True,
            "xi_method": "certificate", "xi_target": 2.0, "xi_analysis": 1.5, "rho_tail": 0.9,
@@ -230,10 +226,10 @@ def _fake_part(parts, i: int, j: int, kappa: float, gamma: float, design: dict) 
             "course_offset": 0.0, "open_loop_rho": 1.0, "wall_s": 1.0, "verification": ver,
             "synthesis": {"relax": 1.3, "solver": "CLARABEL", "sdp1": {"wall_s": 1.0},
                           "sdp2": {"wall_s": 1.0}, "controller": {"wall_s": 1.0}},
-            "plant_options": uic._resolve_plant_options(design, kappa, gamma),
+            "plant_options": _resolve_plant_options(design, kappa, gamma),
             "design": design}
     z = np.zeros((6, 1, 1))
-    np.savez(parts / uic._part_name(i, j), AK=z, BK=z, CK=z, DK=z, P=z,
+    np.savez(parts / controller_set._part_name(i, j), AK=z, BK=z, CK=z, DK=z, P=z,
              trim_state=np.zeros(16), delta_cmd_trim=np.zeros(4), kappa=np.array(kappa),
              gamma=np.array(gamma), xi_min=np.array(1.0), xi=np.array(1.3),
              level_target=np.array(1.3), meta_json=np.array(json.dumps(meta)))

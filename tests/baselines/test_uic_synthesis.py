@@ -1,4 +1,4 @@
-"""Tests of the N-eventually time-invariant UIC synthesis (cz150_marl.baselines.uic_synthesis).
+"""Tests of the N-eventually time-invariant UIC synthesis (cz150_marl.baselines.uic.synthesis).
 
 Small seeded plants (n=4, nu=2, ny=2, nd=3, nz=4, Lam 4x2, N=2), ZOH-discretised at dt = 0.1 s.
 Each synthesis takes well under a second with Clarabel, so the whole file runs in a few seconds.
@@ -13,17 +13,19 @@ from scipy.linalg import expm
 pytest.importorskip("cvxpy")
 pytest.importorskip("clarabel")
 
-from cz150_marl.baselines.uic_synthesis import (  # noqa: E402
-    Plant,
-    UICController,
+from cz150_marl.baselines.uic.certification import (  # noqa: E402
     analyze,
     certified_level,
-    closed_loop,
     lower_bound,
-    scale_plant,
-    synthesize,
-    unscale_controller,
     verify,
+)
+from cz150_marl.baselines.uic.synthesis import synthesize  # noqa: E402
+from cz150_marl.baselines.uic.systems import (  # noqa: E402
+    Plant,
+    UICController,
+    closed_loop,
+    scale_plant,
+    unscale_controller,
     zero_controller,
 )
 

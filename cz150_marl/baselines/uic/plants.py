@@ -29,7 +29,8 @@ Conventions (docs/uic.md, "Plants, synthesis, shipped set, policy"; the authors'
 - **Performance** z = diag(w) [p q r, V_r, phi theta psi, h x y, dE dA dR dT] with
   w = [1/(2 pi) x3, 0.1, 4/pi, 4/pi, 1/pi, 0.2 x3, 5 x4] (paper appendix; ``build_plant(
   z_weights={...})`` replaces single entries; the shipped set's design raises p q r to 1 and
-  phi to 2.5 and lowers dA / dR to 1 / 2, see ``baselines.uic.DESIGN_Z_WEIGHTS``); D12 = 0.
+  phi to 2.5 and lowers dA / dR to 1 / 2, see ``baselines.uic.design.DESIGN_Z_WEIGHTS``);
+  D12 = 0.
 - **Lambda** (16 x 5): (3,1) = 0.1 (r), (7,2) = 0.5 (phi), (8,3) = 0.5 (theta),
   (13,4) = 0.2 (dE), (16,5) = 0.2 (dT), 1-based, in the state order above.
 
@@ -51,7 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cz150_marl.aircraft import AircraftParams
-from cz150_marl.baselines.uic_synthesis import Plant
+from cz150_marl.baselines.uic.systems import Plant
 from cz150_marl.disturbances import DisturbanceConfig
 from cz150_marl.linearize import discretize_zoh, linearize
 from cz150_marl.paths import GAMMA_CON, K_CON
