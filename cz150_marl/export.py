@@ -10,13 +10,14 @@ writes ``policy.onnx`` and ``policy.json`` (the sidecar). The model, for a batch
 =====================  ==========  ==========================================================
 name                   shape       meaning
 =====================  ==========  ==========================================================
-observation (input)    (N, 27|30)  *physical* aircraft observation, channels in the order of
+observation (input)    (N, 27+)    *physical* aircraft observation, channels in the order of
                                    ``aircraft_obs_names(env.observation)``: tracking error
                                    y_meas - y_ref (13) [rad/s, m/s, rad, m (path frame),
                                    m/s^2], delta_cmd_ref (4), delta_cmd_{k-1} (4) [rad, rad,
                                    rad, rev/s], control margin (4) [-], kappa [1/m], gamma
                                    [rad]; with ``ground_velocity`` (the default) also the
-                                   GPS ground-velocity error in the path frame (3) [m/s]
+                                   GPS ground-velocity error in the path frame (3) [m/s];
+                                   then the filtered errors of ``env.integral_channels``
 action                 (N, 4)      the policy mean in normalised units (unclipped), float32
 delta_cmd_offset       (N, 4)      float64: delta_cmd - delta_cmd_ref [rad, rad, rad,
                                    rev/s], exactly what the simulator applies:
@@ -257,7 +258,8 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
         raise ExportError(f"{run_dir}: train.mode={cfg.train.mode} trains no aircraft policy")
     path = resolve_checkpoint(run_dir, checkpoint, "aircraft")
     blob = load_file(path)  # ValueError naming the file if missing / corrupt
-    od, ad = len(aircraft_obs_names(cfg.env.observation)), S.COMMAND_DIM
+    od = len(aircraft_obs_names(cfg.env.observation, cfg.env.integral_channels))
+    ad = S.COMMAND_DIM
     hidden = tuple(cfg.ppo.hidden)
     adversary = None
     if "actor" in blob:  # training checkpoint (Trainer.state_dict)
@@ -310,6 +312,9 @@ def observation_normaliser(core: GameCore) -> tuple[torch.Tensor, torch.Tensor]:
     if core.observe_ground_velocity:
         offset = torch.cat((offset, zeros(3)))
         scale = torch.cat((scale, core.ground_velocity_scale.to(f)))
+    if core.integral_index:
+        offset = torch.cat((offset, zeros(len(core.integral_index))))
+        scale = torch.cat((scale, core.integral_scale.to(f)))
     return offset.to(f), scale.to(f)
 
 
@@ -328,6 +333,8 @@ def raw_observation(core: GameCore, state: dict[str, torch.Tensor],
              obs["kappa"].unsqueeze(-1), obs["gamma"].unsqueeze(-1)]
     if core.observe_ground_velocity:
         parts.append(obs["ground_velocity_error"])
+    if core.integral_index:
+        parts.append(obs["integral_error"])
     return torch.cat(parts, dim=-1)
 
 
@@ -712,6 +719,11 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         desc += ["GPS ground velocity minus V_r * path tangent, along the reference course",
                  "the same, cross-track (positive right): the cross-track drift rate",
                  "the same, down"]
+    for i in core.integral_index:
+        units.append(TRACKING_UNITS[i])
+        desc.append(f"filtered measured error {TRACKING_NAMES[i]}: m_(k+1) = m_k + dt / tau * "
+                    f"(e_(k+1) - m_k), m_0 = 0 at the episode start; the observation at step k "
+                    f"is m_k (it lags the error by one step)")
     channels = [
         {"index": i, "name": n, "unit": u, "offset": float(o), "scale": float(s),
          "description": d}
@@ -774,6 +786,12 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         "sensor_noise_std_training": list(cfg.env.disturbances.sensor_std)
         if cfg.env.disturbances.sensor_noise else None,
         "max_input_delay_steps_training": cfg.env.disturbances.max_delay,
+        "error_filter": {"channels": list(cfg.env.integral_channels),
+                         "tau_s": cfg.env.integral_tau,
+                         "update": "m_(k+1) = m_k + (dt / tau_s) * (e_(k+1) - m_k), m_0 = 0; "
+                                   "e = the measured tracking error channel (the same values "
+                                   "as the observation's err_<name> before scaling)"}
+        if cfg.env.integral_channels else None,
         "trim_table": {
             "source": "cz150_marl.trim.trim(kappa, gamma, airspeed, aircraft) with the run's "
                       "aircraft config; delta_cmd_ref and the reference attitude/rates/f_b are "

@@ -197,3 +197,25 @@ def test_cli_exit_codes(monkeypatch, capsys):
     assert "parity check FAILED" in capsys.readouterr().err
     monkeypatch.undo()
     assert E.main(["/nonexistent/run", "--n-parity", "0"]) in (1, 3)
+
+
+def test_export_with_filtered_error_channels(tmp_path):
+    """A run observing filtered errors exports them: channels, the sidecar's error_filter and
+    the parity check over closed-loop rollouts (the filter state comes from the rollouts)."""
+    _need_deploy()
+    out = tmp_path / "run"
+    cmd = [sys.executable, "train.py", "experiment=smoke", f"hydra.run.dir={out}",
+           "train.n_iter=1", "logging.tensorboard=false", "logging.progress=false",
+           "env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
+    onnx = tmp_path / "policy.onnx"
+    assert E.main([str(out), "--out", str(onnx), "--n-parity", "512"]) == 0
+    side = json.loads(onnx.with_suffix(".json").read_text())
+    names = [c["name"] for c in side["input"]["channels"]]
+    assert names[-3:] == ["int_V_r", "int_cross", "int_down"] and len(names) == 33
+    assert [c["scale"] for c in side["input"]["channels"][-3:]] == [2.0, 2.0, 2.0]
+    assert side["error_filter"]["channels"] == ["V_r", "cross", "down"]
+    assert side["error_filter"]["tau_s"] == 5.0
+    assert side["parity"]["normalise_vs_env/observation"] <= 1e-5

@@ -13,6 +13,11 @@ observation: ground_velocity  # aircraft observation: paper (27) | ground_veloci
 # (rad), along cross down (m, path frame), f_b (m/s^2); then the ground velocity (m/s)
 tracking_scale: [1.0, 1.0, 1.0, 10.0, 0.5, 0.5, 3.141592653589793, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
 ground_velocity_scale: [5.0, 5.0, 5.0]
+# filtered tracking errors the aircraft also observes (docs/modelling.md, Observation); [] = off
+integral_channels: []     # names of the tracking errors, e.g. [V_r, cross, down]
+integral_tau: 5.0         # s, filter time constant (moving average of the measured error)
+integral_scale: []        # per channel; [] = the channel's tracking scale
+kappa_weights: []         # reset frequency of each kappas entry ([] = uniform); evaluation is uniform
 dtype: float32            # simulation dtype
 disturbances:
   wind: true              # steady wind per episode

@@ -3,7 +3,7 @@
 At a batch of one, an eager :meth:`GameCore.step` is bound by Python and per-op dispatch (a few
 hundred steps/s), and ``torch.compile`` (dynamo) still spends most of each call in its guards
 and its Python wrapper around the fused kernels. :class:`AotStep` instead exports
-``GameCore._step`` once with ``torch.export`` and compiles it with AOTInductor into a ``.pt2``
+``GameCore.step_eager`` once with ``torch.export`` and compiles it with AOTInductor into a ``.pt2``
 package (C++ kernels and a C++ wrapper), cached on disk; loading a cached package takes
 milliseconds, and a call costs tens of microseconds (docs/benchmarks.md).
 
@@ -130,7 +130,7 @@ class _StepModule(torch.nn.Module):
 
     def forward(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
                 adversary_action: torch.Tensor) -> Any:
-        new, out = self.core._step(state, aircraft_action,
+        new, out = self.core.step_eager(state, aircraft_action,
                                    adversary_action if self.adversarial else None)
         out = dict(out)
         out[PACKED] = pack_outputs(out, self.core.agents)
@@ -143,7 +143,7 @@ class _FreshModule(torch.nn.Module):
         self.core = core
 
     def forward(self, seed: torch.Tensor, episode: torch.Tensor) -> Any:
-        return self.core._fresh_eager(seed, episode, None, None, None)
+        return self.core.fresh_eager(seed, episode, None, None, None)
 
 
 def _program(core: GameCore, batch: int, kind: str) -> Any:
@@ -162,7 +162,7 @@ def build_package(core: GameCore, batch: int, out: Path | None = None,
                   kind: str = "step") -> Path:
     """Export and compile ``core``'s ``kind`` at ``batch`` into ``out`` (default: the cache).
 
-    ``kind``: ``step`` (:meth:`GameCore._step`) or ``fresh`` (:meth:`GameCore.fresh` without
+    ``kind``: ``step`` (:meth:`GameCore.step_eager`) or ``fresh`` (:meth:`GameCore.fresh` without
     overrides). Blocking (tens of seconds). The file is written under a temporary name and
     renamed, so a reader never sees half a package.
     """
@@ -279,7 +279,7 @@ class AotStep:
         enabled: False = always eager (also ``CZ150_AOT=0``).
 
     Call as ``step(state, aircraft_action, adversary_action)`` with the default
-    ``clip_action`` and no adversary mask (:meth:`GameCore._step`); ``adversary_action`` is
+    ``clip_action`` and no adversary mask (:meth:`GameCore.step_eager`); ``adversary_action`` is
     ignored outside the adversarial mode. :meth:`fresh` is :meth:`GameCore.fresh` without
     overrides. ``compiled`` says which path the last step took.
     """

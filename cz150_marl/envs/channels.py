@@ -43,13 +43,18 @@ GROUND_VELOCITY_SCALE = (5.0, 5.0, 5.0)
 OBSERVATIONS = ("paper", "ground_velocity")
 
 
-def aircraft_obs_names(observation: str = "paper") -> tuple[str, ...]:
-    """Channel names of the aircraft observation for an ``env.observation`` layout."""
+def aircraft_obs_names(observation: str = "paper",
+                       integral_channels: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """Channel names of the aircraft observation for an ``env.observation`` layout, followed
+    by ``int_<name>`` for each of ``env.integral_channels`` (the filtered tracking errors).
+    """
     if observation == "paper":
-        return AIRCRAFT_OBS_NAMES
-    if observation == "ground_velocity":
-        return AIRCRAFT_OBS_NAMES + tuple(f"err_{n}" for n in GROUND_VELOCITY_NAMES)
-    raise ValueError(f"env.observation must be one of {OBSERVATIONS}, got {observation!r}")
+        names = AIRCRAFT_OBS_NAMES
+    elif observation == "ground_velocity":
+        names = AIRCRAFT_OBS_NAMES + tuple(f"err_{n}" for n in GROUND_VELOCITY_NAMES)
+    else:
+        raise ValueError(f"env.observation must be one of {OBSERVATIONS}, got {observation!r}")
+    return names + tuple(f"int_{n}" for n in integral_channels)
 
 
 ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + (

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cz150_marl.disturbances import DisturbanceConfig
-from cz150_marl.envs.channels import GROUND_VELOCITY_SCALE, TRACKING_SCALE
+from cz150_marl.envs.channels import GROUND_VELOCITY_SCALE, TRACKING_NAMES, TRACKING_SCALE
 from cz150_marl.paths import GAMMA_REF, K_REF
 from cz150_marl.uncertainty import MODES
 
@@ -102,6 +102,18 @@ class EnvConfig:
         observation: the aircraft's observation layout: "ground_velocity" (default; the
             paper's 27 channels plus the GPS ground-velocity error in the path frame, see
             docs/learning.md for why) or "paper" (the paper's 27 channels).
+        integral_channels: tracking-error channels (names of ``TRACKING_NAMES``, e.g.
+            ``("V_r", "cross", "down")``) whose on-board low-pass filtered value the aircraft
+            also observes (channels ``int_<name>`` after the layout's; default none, as the
+            paper). integral_tau: time constant of that filter [s] (an exponential moving
+            average of the measured error, m_k+1 = m_k + dt / tau (e_k+1 - m_k)).
+            integral_scale: the scale each filtered channel is divided by before clipping to
+            [-1, 1]; empty = the channel's ``tracking_scale`` (docs/modelling.md,
+            "Observation").
+        kappa_weights: relative frequency of each ``kappas`` entry when a reset draws its
+            pattern (gammas stay uniform); empty = uniform, as the paper. A training-time
+            reset distribution: evaluation always draws patterns uniformly
+            (:func:`cz150_marl.evaluation.trials.make_core`).
         disturbances, reward, termination, initial_offset: nested configs.
         dtype: "float32" or "float64" for the simulation tensors.
     """
@@ -118,6 +130,10 @@ class EnvConfig:
     observation: str = "ground_velocity"
     tracking_scale: tuple[float, ...] = TRACKING_SCALE
     ground_velocity_scale: tuple[float, float, float] = GROUND_VELOCITY_SCALE
+    integral_channels: tuple[str, ...] = ()
+    integral_tau: float = 5.0
+    integral_scale: tuple[float, ...] = ()
+    kappa_weights: tuple[float, ...] = ()
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
@@ -143,12 +159,35 @@ class EnvConfig:
         if len(self.ground_velocity_scale) != 3 or not all(s > 0
                                                            for s in self.ground_velocity_scale):
             raise ValueError("env.ground_velocity_scale needs 3 positive values")
+        unknown = [c for c in self.integral_channels if c not in TRACKING_NAMES]
+        if unknown or len(set(self.integral_channels)) != len(self.integral_channels):
+            raise ValueError(f"env.integral_channels must be distinct names of {TRACKING_NAMES}, "
+                             f"got {self.integral_channels!r}")
+        if not (self.integral_tau > 0 and math.isfinite(self.integral_tau)):
+            raise ValueError(f"env.integral_tau must be positive, got {self.integral_tau}")
+        if self.integral_scale and (len(self.integral_scale) != len(self.integral_channels)
+                                    or not all(s > 0 for s in self.integral_scale)):
+            raise ValueError("env.integral_scale needs one positive value per integral channel "
+                             "(or none: the channels' tracking_scale)")
+        if self.kappa_weights and (
+                len(self.kappa_weights) != len(self.kappas)
+                or not all(w >= 0 and math.isfinite(w) for w in self.kappa_weights)
+                or sum(self.kappa_weights) <= 0):
+            raise ValueError("env.kappa_weights needs one non-negative weight per env.kappas "
+                             f"entry, not all zero (or none: uniform), got {self.kappa_weights!r}")
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"env.dtype must be 'float32' or 'float64', got {self.dtype!r}")
 
     @property
     def agents(self) -> tuple[str, ...]:
         return ("aircraft", "adversary") if self.uncertainty == "adversarial" else ("aircraft",)
+
+    @property
+    def integral_scales(self) -> tuple[float, ...]:
+        """Scale of each ``integral_channels`` entry (``integral_scale`` or its tracking scale)."""
+        if self.integral_scale:
+            return tuple(self.integral_scale)
+        return tuple(self.tracking_scale[TRACKING_NAMES.index(c)] for c in self.integral_channels)
 
     def replace(self, **changes: Any) -> EnvConfig:
         return dataclasses.replace(self, **changes)

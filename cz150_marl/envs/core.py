@@ -18,6 +18,8 @@ s               (B,)         virtual-vehicle arc length [m]
 t               (B,)         step counter within the episode
 key             (B,)         per-(seed, episode) random key (:mod:`cz150_marl.rng`)
 seed, episode   (B,)         env seed and episode counter (for the next reset)
+integ           (B, I)       only with ``env.integral_channels`` (I of them): the filtered
+                             measured tracking errors those channels observe
 ==============  ===========  ===================================================================
 
 Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
@@ -39,6 +41,7 @@ import torch
 from cz150_marl import rng
 from cz150_marl.aircraft import AircraftParams
 from cz150_marl.disturbances import DrydenModel, sample_wind
+from cz150_marl.envs import policy as _policy
 from cz150_marl.envs.channels import (
     ADVERSARY_OBS_NAMES,
     AIRCRAFT_OBS_NAMES,
@@ -117,6 +120,11 @@ class GameCore:
             cfg.window_back, cfg.window_ahead, dt, self.device,
         )
         self.n_patterns = len(self.bank)
+        # cumulative pattern distribution of a reset (patterns are kappa-major)
+        w = cfg.kappa_weights or (1.0,) * len(cfg.kappas)
+        pw = torch.tensor([wk for wk in w for _ in cfg.gammas], dtype=torch.float64)
+        cdf = torch.cumsum(pw / pw.sum(), 0)[:-1]
+        self._pattern_cdf = None if not cfg.kappa_weights else cdf.to(dt).to(self.device)
         self.n_steps = self.bank.n_steps(cfg.dt)
         dcfg = cfg.disturbances
         self.dryden = DrydenModel(dcfg.w20, dcfg.turbulence_height, dcfg.turbulence_airspeed,
@@ -146,15 +154,18 @@ class GameCore:
         self._max_pitch = math.radians(tc.max_pitch_deg)
         self.max_delay = dcfg.max_delay
         self.agents = cfg.agents
-        self.aircraft_obs_names = aircraft_obs_names(cfg.observation)
+        self.integral_index = [TRACKING_NAMES.index(c) for c in cfg.integral_channels]
+        self.integral_scale = torch.tensor(cfg.integral_scales, dtype=dt, device=self.device)
+        self._integral_gain = cfg.dt / cfg.integral_tau
+        self.aircraft_obs_names = aircraft_obs_names(cfg.observation, cfg.integral_channels)
         self.obs_dim = {"aircraft": len(self.aircraft_obs_names),
                         "adversary": len(ADVERSARY_OBS_NAMES)}
         self.act_dim = {"aircraft": S.COMMAND_DIM, "adversary": S.DELTA_C_DIM}
-        self.step = torch.compile(self._step, dynamic=False) if compile else self._step
+        self.step = torch.compile(self.step_eager, dynamic=False) if compile else self.step_eager
         self._compiled = bool(compile)
         # one kernel for every batch size >= 2 (a single env is padded to two, see fresh());
         # only the batch dimension of the inputs is dynamic (marked per call), constants static
-        self._fresh = torch.compile(self._fresh_eager) if compile else self._fresh_eager
+        self._fresh = torch.compile(self.fresh_eager) if compile else self.fresh_eager
 
     # ------------------------------------------------------------------ reset
     def initial_state(
@@ -183,8 +194,10 @@ class GameCore:
         # every reset draw in one hash pass (channel blocks of rng.CH_RESET)
         ur = rng.uniform(key, torch.full_like(key, -1), rng.CH_RESET, rng.N_RESET, dt)
         u = ur[:, 2:4]
-        if pattern is None:
+        if pattern is None and self._pattern_cdf is None:
             pattern = (u[:, 0] * self.n_patterns).long().clamp(max=self.n_patterns - 1)
+        elif pattern is None:  # env.kappa_weights
+            pattern = torch.searchsorted(self._pattern_cdf, u[:, 0].contiguous(), right=True)
         pattern = pattern.to(dev, torch.long)
         if delay is None:
             delay = (u[:, 1] * (self.max_delay + 1)).long().clamp(max=self.max_delay)
@@ -208,6 +221,9 @@ class GameCore:
             turb = torch.zeros(b, 5, dtype=dt, device=dev)
         cmd = ref.delta_cmd.clone()
         s0 = self.bank.project(pattern, torch.zeros(b, dtype=dt, device=dev), x[:, S.POS])
+        extra = {}
+        if self.integral_index:
+            extra["integ"] = torch.zeros(b, len(self.integral_index), dtype=dt, device=dev)
         return {
             "x": x,
             "turb": turb,
@@ -222,6 +238,7 @@ class GameCore:
             "key": key,
             "seed": seed,
             "episode": episode,
+            **extra,
         }
 
     def fresh(self, seed: torch.Tensor, episode: torch.Tensor,
@@ -248,7 +265,10 @@ class GameCore:
             return {k: v[:1] for k, v in st.items()}, {k: v[:1] for k, v in obs.items()}
         return st, obs
 
-    def _fresh_eager(self, seed, episode, pattern, wind, delay):
+    def fresh_eager(self, seed, episode, pattern, wind, delay):
+        """:meth:`fresh` without compilation (positional arguments, all but seed, episode may
+        be None).
+        """
         state = self.initial_state(seed, episode, pattern=pattern, wind=wind, delay=delay)
         return state, self.observe(state)
 
@@ -277,10 +297,10 @@ class GameCore:
 
     @staticmethod
     def call_policy(policy, obs: torch.Tensor, context: dict[str, torch.Tensor]) -> torch.Tensor:
-        """``policy(obs)``, or ``policy(obs, context)`` if it sets ``uses_context``."""
-        if getattr(policy, "uses_context", False):
-            return policy(obs, context)
-        return policy(obs)
+        """``policy(obs)``, or ``policy(obs, context)`` if it sets ``uses_context``
+        (:func:`cz150_marl.envs.policy.call_policy`).
+        """
+        return _policy.call_policy(policy, obs, context)
 
     @staticmethod
     def scatter(old: dict[str, torch.Tensor], new: dict[str, torch.Tensor], index: torch.Tensor
@@ -355,7 +375,9 @@ class GameCore:
             ``self.aircraft_obs_names`` / ``ADVERSARY_OBS_NAMES``), ``path_error`` (B,) [m]
             (true), the raw ``tracking_error`` (B, 13), ``cmd_ref`` (B, 4), ``kappa`` and
             ``gamma`` (B,), and with the ground velocity its raw ``ground_velocity_error``
-            (B, 3) [m/s].
+            (B, 3) [m/s]; with ``env.integral_channels`` the filtered errors ``integral_error``
+            (B, I) (the state's ``integ``: filtered up to the previous step, so a step's own
+            error enters the next observation).
         """
         err, _, ref = self._errors(state, noisy=True)
         e = (err / self.track_scale).clamp(-1.0, 1.0)
@@ -374,6 +396,9 @@ class GameCore:
             gv = self.ground_velocity_error(state, ref, noisy=True)
             parts.append((gv / self.ground_velocity_scale).clamp(-1.0, 1.0))
             extra["ground_velocity_error"] = gv
+        if self.integral_index:
+            parts.append((state["integ"] / self.integral_scale).clamp(-1.0, 1.0))
+            extra["integral_error"] = state["integ"]
         obs_air = torch.cat(parts, dim=-1)
         obs_adv = torch.cat((e, self.process.normalise(state["delta_c"])), dim=-1)
         true_pos_err = state["x"][:, S.POS] - ref.position
@@ -435,17 +460,17 @@ class GameCore:
         policy sets ``clip_action = False``, as the UIC does: it is limited by the command
         limits only).
         """
-        return bool(getattr(policy, "clip_action", True))
+        return _policy.clips_action(policy)
 
     def _stochastic_action(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
         """The stochastic mode's Delta_C action (B, 6): i.i.d. uniform on [-1, 1], seeded."""
         return 2.0 * rng.uniform(state["key"], state["t"], rng.CH_STOCHASTIC, 6, self.dtype) - 1.0
 
-    def _step(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
+    def step_eager(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
               adversary_action: torch.Tensor | None = None, clip_action: bool = True,
               adversary_mask: torch.Tensor | None = None
               ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
-        """Advance every env one step.
+        """Advance every env one step, eagerly (``self.step`` is this or its compiled form).
 
         Args:
             state: the state dict at step k.
@@ -510,6 +535,10 @@ class GameCore:
         terms = {k: torch.nan_to_num(v, 0.0, 0.0, 0.0) for k, v in terms.items()}
         # ---- termination and truncation (docs/modelling.md, "Reset and termination")
         obs = self.observe(new)
+        if self.integral_index:
+            # the on-board filter of the measured errors (docs/modelling.md, "Observation")
+            meas = obs["tracking_error"][:, self.integral_index]
+            new["integ"] = state["integ"] + self._integral_gain * (meas - state["integ"])
         tc = self.cfg.termination
         euler = x_next[:, S.EULER]
         finite = torch.isfinite(x_next).all(-1) & torch.isfinite(obs["path_error"])

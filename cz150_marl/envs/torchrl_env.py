@@ -24,7 +24,7 @@ sub-environment has its own seed (``seed + i``) and episode counter.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import torch
@@ -33,12 +33,12 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from cz150_marl.aircraft import AircraftParams
+from cz150_marl.envs._torchrl_fast import new_tensordict, step_and_maybe_reset
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.envs.core import INFO_KEYS, GameCore, info_from_out
+from cz150_marl.envs.policy import FixedPolicy, reset_policy
 
 __all__ = ["Cz150TorchRLEnv", "make_torchrl_env", "INFO_KEYS", "FixedPolicy"]
-
-FixedPolicy = Callable[..., torch.Tensor]
 
 
 class Cz150TorchRLEnv(EnvBase):
@@ -167,7 +167,7 @@ class Cz150TorchRLEnv(EnvBase):
         done = terminated | truncated
         # Every entry is built here with the right shape, dtype and device, so the
         # TensorDicts skip per-entry validation (the packing is on the per-step hot path).
-        new = getattr(TensorDict, "_new_unsafe", TensorDict)
+        new = new_tensordict
         data: dict[str, Any] = {
             "done": done.view(n, 1), "terminated": terminated.view(n, 1),
             "truncated": truncated.view(n, 1),
@@ -218,8 +218,7 @@ class Cz150TorchRLEnv(EnvBase):
             )
             self._state = GameCore.scatter(self._state, fresh, idx)
         for pol in self.opponents.values():
-            if hasattr(pol, "reset"):
-                pol.reset(mask)
+            reset_policy(pol, mask)
         k = n if idx is None else int(idx.shape[0])
         new_info = info_from_out({**self.core.zero_info(k), "path_error": new_obs["path_error"]},
                                  torch.float32, self.info_keys)
@@ -243,19 +242,10 @@ class Cz150TorchRLEnv(EnvBase):
         result under ``"next"``, and the root for the next step with fresh episodes where one
         ended -- without TorchRL's generic partial-reset path (a ``_reset`` mask, a reset call
         and a masked ``where`` over the whole TensorDict), which cost more than the physics at
-        1024 envs. Inputs carrying ``"_step"`` or a preset ``"next"`` take the generic path.
+        1024 envs (:mod:`cz150_marl.envs._torchrl_fast`, the private TorchRL API in one place).
+        Inputs carrying ``"_step"`` or a preset ``"next"`` take the generic path.
         """
-        if tensordict.device != self.device:
-            tensordict = tensordict.to(self.device)
-        if "_step" in tensordict.keys() or "next" in tensordict.keys():
-            return super()._step_and_maybe_reset(tensordict)
-        self._assert_tensordict_shape(tensordict)
-        tensordict.set("next", self._step(tensordict))  # complete: no _step_proc_data needed
-        tensordict_ = self._step_mdp(tensordict)
-        done = tensordict.get(("next", "done")).reshape(-1)
-        if bool(done.any()):
-            tensordict_.update(self._reset_envs(done))
-        return tensordict, tensordict_
+        return step_and_maybe_reset(self, tensordict, self._reset_envs)
 
     def _remember(self, obs: dict[str, torch.Tensor], info: dict[str, torch.Tensor],
                   terminated: torch.Tensor, truncated: torch.Tensor) -> None:

@@ -31,6 +31,7 @@ import torch
 from cz150_marl.aircraft import AircraftParams
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.envs.core import GameCore
+from cz150_marl.envs.policy import reset_policy
 from cz150_marl.evaluation.metrics import METRIC_COLUMNS, TrialAccumulator
 
 __all__ = ["CONDITIONS", "make_core", "trial_seeds", "trial_patterns", "exogenous",
@@ -43,10 +44,15 @@ _OBS_KEYS = ("aircraft", "adversary", "tracking_error", "cmd_ref", "kappa", "gam
 
 def make_core(env: EnvConfig, condition: str, aircraft: AircraftParams | None = None,
               device: str | torch.device = "cpu", compile: bool = False) -> GameCore:
-    """The game core of one evaluation condition (env uncertainty = condition)."""
+    """The game core of one evaluation condition (env uncertainty = condition).
+
+    Patterns are drawn uniformly whatever the run's ``env.kappa_weights`` (a training-time
+    reset distribution), so every controller is evaluated on the same trial distribution.
+    """
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r} (known: {CONDITIONS})")
-    return GameCore(env.replace(uncertainty=condition), aircraft, device=device, compile=compile)
+    return GameCore(env.replace(uncertainty=condition, kappa_weights=()), aircraft,
+                    device=device, compile=compile)
 
 
 def trial_seeds(n_trials: int, base_seed: int) -> torch.Tensor:
@@ -66,8 +72,7 @@ def trial_patterns(core: GameCore, n_trials: int, mode: str) -> torch.Tensor | N
 
 
 def _reset(policy: Any, mask: torch.Tensor) -> None:
-    if policy is not None and hasattr(policy, "reset"):
-        policy.reset(mask)
+    reset_policy(policy, mask)
 
 
 def exogenous(core: GameCore, init: Mapping[str, torch.Tensor]) -> dict[str, np.ndarray]:
@@ -239,7 +244,7 @@ def record_episode(core: GameCore, policy: Callable[..., torch.Tensor], seed: in
         [obs["path_error"][0]], [state["delta_c"][0]]
     acts, cmds, crefs, sats = [], [], [], []
     terminated = False
-    step = core._step  # eager: a batch of one is not worth compiling
+    step = core.step_eager  # eager: a batch of one is not worth compiling
     clip = GameCore.clips_action(policy)
     with torch.no_grad():
         for _ in range(int(core.n_steps[p_idx])):
