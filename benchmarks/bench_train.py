@@ -16,7 +16,10 @@ two RARL phases cost the same).
 
 Long-run mode (``--iterations N``): our trainer alone for N iterations; prints the mean
 collection and update seconds of the first and last deciles of iterations (a flat run has the
-same figures in both) and the growth of live Python objects and of resident memory between them.
+same figures in both), the growth of live Python objects and of resident memory between them,
+and a load probe: a fixed simulator workload timed after every iteration in the same process, so
+that the collection / probe ratio stays flat under changing machine load unless the run itself
+slows down.
 
 Usage:
     python benchmarks/bench_train.py [--iters 2] [--no-sb3] [--json] [hydra overrides ...]
@@ -64,6 +67,7 @@ def long_run(iterations: int, overrides: list[str]) -> dict[str, float]:
     import gc
     import resource
 
+    import torch
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
@@ -77,12 +81,31 @@ def long_run(iterations: int, overrides: list[str]) -> dict[str, float]:
     run_cfg = run_config_from_dict(OmegaConf.to_container(cfg, resolve=True))
     objects: list[int] = []
     rss: list[float] = []
+    probe: list[float] = []
+    # Load probe: the same fixed workload (10 eager simulator steps of 8 envs from one fixed
+    # state) timed after every iteration in this process. Machine load slows it as much as the
+    # collection; a slowdown of the run itself shows as a growing collection / probe ratio.
+    from cz150_marl.envs.core import GameCore
+
+    pcore = GameCore(run_cfg.env.replace(uncertainty="stochastic"), run_cfg.aircraft)
+    pstate, _ = pcore.fresh(torch.arange(8), torch.zeros(8, dtype=torch.long))
+    zero = torch.zeros(8, 4, dtype=pcore.dtype)
+
+    def probe_s() -> float:
+
+        st = pstate
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            for _ in range(10):
+                st, _ = pcore.step_eager(st, zero)
+        return time.perf_counter() - t0
 
     class Probe(Trainer):
         def _log(self, row):  # one sample per iteration
             super()._log(row)
             objects.append(len(gc.get_objects()))
             rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+            probe.append(probe_s())
 
     with tempfile.TemporaryDirectory() as tmp:
         Probe(run_cfg, tmp).run()
@@ -100,7 +123,12 @@ def long_run(iterations: int, overrides: list[str]) -> dict[str, float]:
     # seconds per reset: least-squares slope of collection time on the number of resets
     x, y = episodes[1:], collect[1:]
     slope = float(np.polyfit(x, y, 1)[0]) if len(x) > 2 and np.ptp(x) > 0 else float("nan")
+    ratio = collect / np.array(probe[:len(collect)])
     return {"iterations": len(rows),
+            "probe_first_decile_s": float(np.mean(probe[first])),
+            "probe_last_decile_s": float(np.mean(probe[last])),
+            "collect_over_probe_first_decile": float(ratio[first].mean()),
+            "collect_over_probe_last_decile": float(ratio[last].mean()),
             "episodes_first_decile": float(episodes[first].mean()),
             "episodes_last_decile": float(episodes[last].mean()),
             "collect_s_per_episode": slope,
@@ -180,6 +208,10 @@ def main() -> None:
         print(f"  finished episodes (= resets): {res['episodes_first_decile']:.0f} -> "
               f"{res['episodes_last_decile']:.0f}; collection s per reset (fit): "
               f"{res['collect_s_per_episode']:.2e}")
+        print(f"  load probe (fixed simulator workload): {res['probe_first_decile_s']:.4f} s -> "
+              f"{res['probe_last_decile_s']:.4f} s; collection / probe "
+              f"{res['collect_over_probe_first_decile']:.1f} -> "
+              f"{res['collect_over_probe_last_decile']:.1f} (flat = no slowdown of the run)")
         print(f"  live Python objects: {res['python_objects_first']} -> "
               f"{res['python_objects_last']}; max RSS {res['max_rss_first_mb']:.0f} -> "
               f"{res['max_rss_last_mb']:.0f} MB")
