@@ -17,6 +17,10 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from cz150_marl.config_store import register_configs
+
+register_configs()  # the dataclass defaults that conf/ extends (cz150_marl.config_store)
+
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> float:

@@ -44,9 +44,11 @@ def ours(iters: int, overrides: list[str]) -> dict[str, float]:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
+    from cz150_marl.config_store import register_configs
     from cz150_marl.training.config import run_config_from_dict
     from cz150_marl.training.rarl import Trainer
 
+    register_configs()
     with initialize_config_dir(str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[f"train.n_iter={iters}", "logging.progress=false",
                                            "logging.tensorboard=false", *overrides])
@@ -71,9 +73,11 @@ def long_run(iterations: int, overrides: list[str]) -> dict[str, float]:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
+    from cz150_marl.config_store import register_configs
     from cz150_marl.training.config import run_config_from_dict
     from cz150_marl.training.rarl import Trainer
 
+    register_configs()
     with initialize_config_dir(str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[f"train.n_iter={iterations}",
                                            "logging.progress=false",

@@ -1,17 +1,21 @@
 # cz150-marl training run: RARL, N_iter = 100, the project's recipe (docs/learning.md).
 # experiment=paper gives the paper's exact setting (Table III, 27-channel observation).
+# Every default is a dataclass default (cz150_marl.training.config.RunConfig and the configs it
+# holds), stored by cz150_marl.config_store; the groups below set only what differs.
+# `python train.py --cfg job` prints the composed config.
 defaults:
   - aircraft: cz150
   - env: default
   - train: rarl
   - ppo: default
   - logging: default
+  - base_config     # seed, resume (RunConfig); before experiment, so that a preset can set them
   - experiment: null
   - override hydra/job_logging: default
   - _self_
 
-seed: 0           # seeds network init, sampling and (via seed * 1000003 + ...) the env streams
-resume: true      # continue from <run dir>/checkpoints/last.pt when it exists
+# seed (0): network init, sampling and (via seed * 1000003 + ...) the env streams;
+# resume (true): continue from <run dir>/checkpoints/last.pt when it exists
 name: ${train.mode}
 
 hydra:

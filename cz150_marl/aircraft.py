@@ -1,9 +1,10 @@
 """CZ-150 aircraft parameters: the typed container behind ``conf/aircraft/cz150.yaml``.
 
-Every number of the paper's appendix (Tables V-VII and the Delta_C / nu_C bounds) lives here
-as a dataclass default *and* in ``conf/aircraft/cz150.yaml`` with one comment per value; a test
-keeps the two identical. Library code takes an :class:`AircraftParams`; Hydra configs are turned
-into one with :func:`aircraft_from_dict` in the entry scripts.
+Every number of the paper's appendix (Tables V-VII and the Delta_C / nu_C bounds) lives here,
+once, as a dataclass default; ``conf/aircraft/cz150.yaml`` extends the Hydra node built from
+these defaults (:mod:`cz150_marl.config_store`), ``python train.py --cfg job`` prints them. Library
+code takes an :class:`AircraftParams`; Hydra configs are turned into one with
+:func:`aircraft_from_dict` in the entry scripts.
 
 Units are SI and radians, except where the paper's own maps use other units: PWM commands are in
 centred microseconds (surfaces) or normalised [0, 1] (throttle), the polynomial maps give
@@ -89,15 +90,17 @@ class ActuatorParams:
     Coefficient lists are ordered by power, ``[c0, c1, c2, c3]`` (surfaces) and ``[c0, c1]``.
     """
 
-    pwm_coeffs_elevator: tuple[float, ...] = (-8.87e-1, 7.21e-2, -9.54e-6, -8.24e-8)
-    pwm_coeffs_aileron: tuple[float, ...] = (-2.56e-1, -6.24e-2, 1.08e-8, -3.98e-8)
-    pwm_coeffs_rudder: tuple[float, ...] = (-7.40e-1, 1.16e-1, 7.58e-6, -2.72e-7)
-    pwm_coeffs_throttle: tuple[float, ...] = (2.91e3, 6.56e3)
-    # PWM limits (authors' settings, docs/modelling.md): the cubic maps are monotone inside them.
-    pwm_limits_elevator: tuple[float, float] = (-400.0, 400.0)
-    pwm_limits_aileron: tuple[float, float] = (-400.0, 400.0)
-    pwm_limits_rudder: tuple[float, float] = (-300.0, 300.0)
-    pwm_limits_throttle: tuple[float, float] = (0.0, 1.0)
+    pwm_coeffs_elevator: tuple[float, ...] = (-8.87e-1, 7.21e-2, -9.54e-6, -8.24e-8)  # deg/us^k
+    pwm_coeffs_aileron: tuple[float, ...] = (-2.56e-1, -6.24e-2, 1.08e-8, -3.98e-8)  # deg/us^k
+    pwm_coeffs_rudder: tuple[float, ...] = (-7.40e-1, 1.16e-1, 7.58e-6, -2.72e-7)  # deg/us^k
+    pwm_coeffs_throttle: tuple[float, ...] = (2.91e3, 6.56e3)  # rpm
+    # PWM limits (authors' settings, docs/modelling.md): servo ranges 1100-1900 us (E, A) and
+    # 1200-1800 us (R), centred; the cubic maps are monotone inside them.
+    pwm_limits_elevator: tuple[float, float] = (-400.0, 400.0)  # us
+    pwm_limits_aileron: tuple[float, float] = (-400.0, 400.0)  # us
+    pwm_limits_rudder: tuple[float, float] = (-300.0, 300.0)  # us
+    pwm_limits_throttle: tuple[float, float] = (0.0, 1.0)  # normalised
+    # first-order lags [s]
     tau_elevator: float = 0.071
     tau_aileron: float = 0.083
     tau_rudder: float = 0.071
@@ -240,18 +243,21 @@ def aircraft_from_dict(data: dict[str, Any]) -> AircraftParams:
 
 
 def load_aircraft(path: str | Path | None = None) -> AircraftParams:
-    """Load aircraft parameters from a yaml file (default: the repository's ``cz150.yaml``).
+    """Load aircraft parameters from a yaml file; without a path, the dataclass defaults.
 
-    Without a path and without the repository's ``conf/`` folder (e.g. an installed wheel),
-    the dataclass defaults are returned; they equal the shipped yaml (a test checks this).
+    Keys the file leaves out keep their defaults. A Hydra defaults list that only extends the
+    defaults (``defaults: [base, _self_]``, as ``conf/aircraft/cz150.yaml``) is accepted and
+    ignored; anything else in it needs Hydra (compose the config instead).
     """
     import yaml
 
     if path is None:
-        path = Path(__file__).resolve().parents[1] / "conf" / "aircraft" / "cz150.yaml"
-        if not path.exists():
-            return AircraftParams()
+        return AircraftParams()
     with open(path) as fh:
         data = yaml.safe_load(fh) or {}
     data.pop("name", None)
+    defaults = data.pop("defaults", None) or []
+    if not isinstance(defaults, list) or any(d not in ("base", "_self_") for d in defaults):
+        raise ValueError(f"{path}: defaults list {defaults!r} is more than [base, _self_]; "
+                         "compose it with Hydra instead")
     return aircraft_from_dict(data)

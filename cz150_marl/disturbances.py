@@ -44,7 +44,7 @@ SENSOR_NAMES = ("p", "q", "r", "V_r", "phi", "theta", "psi", "x", "y", "z", "f_x
 
 @dataclass(frozen=True)
 class DisturbanceConfig:
-    """Disturbance settings; mirrored by ``conf/env/default.yaml``'s ``disturbances``.
+    """Disturbance settings: the defaults of ``env.disturbances`` (``conf/env/default.yaml``).
 
     Attributes:
         wind: enable the steady wind. wind_speed: (min, max) magnitude [m/s].

@@ -88,3 +88,27 @@ def aot_cache_dir():
     root = Path(_AOT_BUILD["root"])
     assert rc == 0, (root / "build.log").read_text()[-3000:]
     return root
+
+
+# ----------------------------------------------------------------- Hydra composition of conf/
+@pytest.fixture(scope="session")
+def compose_conf():
+    """``compose_conf(config_name, *overrides)``: the plain, resolved container that Hydra
+    composes from ``conf/`` (as ``train.py`` / ``evaluate.py`` would, without the ``hydra``
+    node), after :func:`cz150_marl.config_store.register_configs`."""
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from cz150_marl.config_store import register_configs
+
+    conf = Path(__file__).resolve().parents[1] / "conf"
+
+    def _compose(config_name: str, *overrides: str) -> dict:
+        register_configs()
+        with initialize_config_dir(str(conf), version_base="1.3"):
+            cfg = compose(config_name, overrides=list(overrides))
+        return OmegaConf.to_container(cfg, resolve=True)
+
+    return _compose

@@ -1,9 +1,10 @@
-"""Aircraft parameters: the shipped yaml, the dataclass defaults and the paper's tables agree.
+"""Aircraft parameters: the dataclass defaults, the composed Hydra config and the paper agree.
 
-The yaml ``conf/aircraft/cz150.yaml`` and :class:`AircraftParams` hold the same numbers twice (one
-for Hydra, one for library users); these tests make sure the two never drift apart, that both
-equal the paper's appendix (Tables V-VII and the Delta_C / nu_C bounds, transcribed here by
-hand from ``paper/000_119b767c4009d5ff.txt``), and that malformed configs are rejected.
+:class:`AircraftParams` holds every number once; ``conf/aircraft/cz150.yaml`` extends the Hydra
+node built from its defaults (:mod:`cz150_marl.config_store`). These tests check that composing
+``conf/`` gives exactly the defaults, that the defaults equal the paper's appendix (Tables V-VII
+and the Delta_C / nu_C bounds, transcribed here by hand from ``paper/000_119b767c4009d5ff.txt``),
+and that malformed configs are rejected.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ import math
 from pathlib import Path
 
 import pytest
-import yaml
 
 from cz150_marl.aircraft import (
     ActuatorParams,
@@ -27,11 +27,11 @@ from cz150_marl.aircraft import (
 YAML_PATH = Path(__file__).resolve().parents[1] / "conf" / "aircraft" / "cz150.yaml"
 
 
-def _raw_yaml() -> dict:
-    with open(YAML_PATH) as fh:
-        data = yaml.safe_load(fh)
-    data.pop("name", None)
-    return data
+def _defaults_dict() -> dict:
+    """The defaults as a plain dict (what the composed ``aircraft`` group holds)."""
+    from cz150_marl.config_store import config_nodes
+
+    return next(node for group, _, node in config_nodes() if group == "aircraft")
 
 
 def _diff(a, b, prefix: str = "aircraft") -> list[str]:
@@ -47,12 +47,31 @@ def _diff(a, b, prefix: str = "aircraft") -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------
-# yaml <-> dataclass
+# composed Hydra config <-> dataclass
 # ---------------------------------------------------------------------------------------------
 
 
-def test_yaml_file_exists():
-    assert YAML_PATH.is_file()
+@pytest.mark.parametrize("config_name", ["config", "evaluate"])
+def test_composed_aircraft_is_exactly_the_defaults(compose_conf, config_name):
+    data = compose_conf(config_name)["aircraft"]
+    nested = {"aero": AeroCoefficients, "actuators": ActuatorParams,
+              "uncertainty": UncertaintyBounds}
+    # every field spelled out (nothing left to a silent fallback)
+    assert set(data) == {f.name for f in dataclasses.fields(AircraftParams)}
+    for key, cls in nested.items():
+        assert set(data[key]) == {f.name for f in dataclasses.fields(cls)}, key
+    loaded, defaults = aircraft_from_dict(data), AircraftParams()
+    assert _diff(loaded, defaults) == []
+    assert loaded == defaults
+    # Equal objects must hash alike: trims are cached on the params object.
+    assert hash(loaded) == hash(defaults)
+
+
+def test_aircraft_override_changes_only_its_key(compose_conf):
+    data = compose_conf("config", "aircraft.mass=5.5", "aircraft.aero.cm_0=0.05")["aircraft"]
+    assert _diff(aircraft_from_dict(data), AircraftParams(mass=5.5).replace(
+        aero=dataclasses.replace(AeroCoefficients(), cm_0=0.05))) == []
+    assert len(_diff(aircraft_from_dict(data), AircraftParams())) == 2
 
 
 @pytest.mark.parametrize("path", [None, YAML_PATH, str(YAML_PATH)])
@@ -61,23 +80,18 @@ def test_load_aircraft_equals_defaults_field_by_field(path):
     defaults = AircraftParams()
     assert _diff(loaded, defaults) == []
     assert loaded == defaults
-    # Equal objects must hash alike: trims are cached on the params object.
     assert hash(loaded) == hash(defaults)
 
 
-def test_yaml_lists_every_field():
-    """Every dataclass field is spelled out in the yaml (no silent fallback to a default)."""
-    data = _raw_yaml()
-    nested = {"aero": AeroCoefficients, "actuators": ActuatorParams,
-              "uncertainty": UncertaintyBounds}
-    top = {f.name for f in dataclasses.fields(AircraftParams)}
-    assert set(data) == top
-    for key, cls in nested.items():
-        assert set(data[key]) == {f.name for f in dataclasses.fields(cls)}, key
+def test_load_aircraft_rejects_a_defaults_list_it_cannot_follow(tmp_path):
+    path = tmp_path / "other.yaml"
+    path.write_text("defaults:\n  - cz150\n  - _self_\nmass: 5.0\n")
+    with pytest.raises(ValueError, match="Hydra"):
+        load_aircraft(path)
 
 
-def test_loaded_sequences_are_float_tuples():
-    loaded = load_aircraft()
+def test_loaded_sequences_are_float_tuples(compose_conf):
+    loaded = aircraft_from_dict(compose_conf("config")["aircraft"])
     for coeffs in loaded.actuators.pwm_coeffs:
         assert isinstance(coeffs, tuple) and all(isinstance(c, float) for c in coeffs)
     for lim in loaded.actuators.pwm_limits:
@@ -151,7 +165,7 @@ def test_uncertainty_bounds_match_paper():
 
 
 def test_unknown_top_level_key_raises_naming_it():
-    data = _raw_yaml()
+    data = _defaults_dict()
     data["wing_loading"] = 7.2
     with pytest.raises(ValueError, match="wing_loading"):
         aircraft_from_dict(data)
@@ -159,7 +173,7 @@ def test_unknown_top_level_key_raises_naming_it():
 
 @pytest.mark.parametrize("section", ["aero", "actuators", "uncertainty"])
 def test_unknown_nested_key_raises_naming_key_and_section(section):
-    data = _raw_yaml()
+    data = _defaults_dict()
     data[section] = dict(data[section], bogus_coefficient=1.0)
     with pytest.raises(ValueError) as err:
         aircraft_from_dict(data)

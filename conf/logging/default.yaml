@@ -1,3 +1,5 @@
-csv: true           # metrics.csv, one row per iteration
-tensorboard: true   # tb/ event files (needs the `log` extra)
-progress: true      # tqdm progress bar
+# Outputs: metrics.csv, tb/ event files (needs the `log` extra), tqdm bar. The defaults are those
+# of cz150_marl.training.config.LoggingConfig (logging/base); `python train.py --cfg job`.
+defaults:
+  - base
+  - _self_

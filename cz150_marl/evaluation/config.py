@@ -1,7 +1,10 @@
-"""Typed configuration of an evaluation; mirrors ``conf/evaluate.yaml``.
+"""Typed configuration of an evaluation; the defaults of ``conf/evaluate.yaml``.
 
-Hydra's DictConfig is converted once, in ``evaluate.py``, by :func:`eval_config_from_dict`;
-every invalid value fails at start-up with a ``ValueError`` naming its key.
+These dataclass defaults are the only copy: :mod:`cz150_marl.config_store` stores them as the
+Hydra node ``base_evaluate`` that ``conf/evaluate.yaml`` extends (``python evaluate.py --cfg
+job`` prints the result). Hydra's DictConfig is converted once, in ``evaluate.py``, by
+:func:`eval_config_from_dict`; every invalid value fails at start-up with a ``ValueError``
+naming its key.
 """
 
 from __future__ import annotations

@@ -1,6 +1,8 @@
-"""Typed configuration of a training run; mirrors the yaml groups in ``conf/``.
+"""Typed configuration of a training run; the defaults of the yaml groups in ``conf/``.
 
-Hydra's DictConfig is converted once, in ``train.py``, by :func:`run_config_from_dict`; library
+These dataclass defaults are the only copy: :mod:`cz150_marl.config_store` stores them as the
+Hydra nodes that ``conf/`` extends (``python train.py --cfg job`` prints the result). Hydra's
+DictConfig is converted once, in ``train.py``, by :func:`run_config_from_dict`; library
 code only ever sees these dataclasses. Every invalid value fails at start-up with a
 ``ValueError`` naming its key.
 """
@@ -51,7 +53,8 @@ class PPOConfig:
             iteration), an option of this project (docs/learning.md).
 
     The defaults are the training recipe of this project (docs/learning.md); ``ppo=paper``
-    (``conf/ppo/paper.yaml``) is Table III with SB3's defaults.
+    (``conf/ppo/paper.yaml``: these defaults with ``gamma`` 0.99) is Table III with SB3's
+    defaults.
     """
 
     lr: float = 3e-4

@@ -1,0 +1,128 @@
+"""conf/ composed by Hydra gives exactly the dataclass defaults; presets change only their keys.
+
+The dataclasses are the only copy of every default (cz150_marl.config_store stores them as the
+nodes conf/ extends), so these tests replace the old yaml-vs-dataclass equality checks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from cz150_marl.aircraft import AircraftParams
+from cz150_marl.config_store import config_nodes, register_configs
+from cz150_marl.envs.config import EnvConfig
+from cz150_marl.training.config import PPOConfig, RunConfig, TrainConfig, run_config_from_dict
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+def _same(a, b) -> bool:
+    """Equal with equal types, element by element (1 != 1.0 here)."""
+    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
+        return type(a) is type(b) and len(a) == len(b) and all(map(_same, a, b))
+    return type(a) is type(b) and a == b
+
+
+def changed(a, b, prefix: str = "") -> set[str]:
+    """Dotted names of the fields that differ between two (nested) dataclass instances."""
+    out = set()
+    for f in dataclasses.fields(a):
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        if dataclasses.is_dataclass(va):
+            out |= changed(va, vb, f"{prefix}{f.name}.")
+        elif not _same(va, vb):
+            out.add(f"{prefix}{f.name}")
+    return out
+
+
+def run_config(compose_conf, *overrides: str) -> RunConfig:
+    return run_config_from_dict(compose_conf("config", *overrides))
+
+
+def test_default_composition_is_exactly_the_dataclass_defaults(compose_conf):
+    data = compose_conf("config")
+    assert set(data) == {"aircraft", "env", "train", "ppo", "logging", "seed", "resume", "name"}
+    assert data["name"] == "rarl"
+    assert "uncertainty" not in data["env"]  # follows train.mode
+    cfg = run_config_from_dict(data)
+    assert changed(cfg, RunConfig()) == set()
+    assert cfg == RunConfig()
+    assert cfg.aircraft == AircraftParams() and hash(cfg.aircraft) == hash(AircraftParams())
+
+
+def test_composed_groups_equal_the_stored_nodes(compose_conf):
+    data = compose_conf("config")
+    for group, _, node in config_nodes():
+        if group in data:
+            assert data[group] == node, group
+    top = {name: node for group, name, node in config_nodes() if group is None}
+    assert {k: data[k] for k in top["base_config"]} == top["base_config"]
+
+
+@pytest.mark.parametrize(("overrides", "keys"), [
+    (["ppo=paper"], {"ppo.gamma"}),
+    (["train=stochastic"], {"train.mode", "env.uncertainty"}),
+    (["train=adversary_vs_uic"], {"train.mode"}),
+    (["train=rarl", "ppo=default", "env=default", "aircraft=cz150", "logging=default"], set()),
+    (["experiment=paper"], {"ppo.gamma", "env.observation", "env.tracking_scale"}),
+    (["experiment=fast"], {"train.n_envs", "ppo.n_steps", "ppo.minibatch_size", "ppo.lr"}),
+    (["experiment=quick"], {"train.mode", "env.uncertainty", "train.n_iter", "train.n_envs",
+                            "train.eval_every", "ppo.n_steps", "ppo.minibatch_size", "ppo.lr"}),
+    (["experiment=smoke"], {"train.n_iter", "train.n_envs", "train.compile_env",
+                            "train.compile_update", "train.compile_policy", "train.eval_trials",
+                            "ppo.n_steps", "ppo.n_epochs"}),
+])
+def test_presets_change_only_their_keys(compose_conf, overrides, keys):
+    assert changed(run_config(compose_conf, *overrides), RunConfig()) == keys
+
+
+def test_ppo_paper_is_table_iii(compose_conf):
+    p = run_config(compose_conf, "ppo=paper").ppo
+    assert p == PPOConfig(gamma=0.99)
+    assert (p.lr, p.n_steps, p.minibatch_size, p.n_epochs, p.gamma, p.gae_lambda,
+            p.clip_epsilon, p.ent_coef, p.vf_coef, p.max_grad_norm) == (
+        3e-4, 2048, 64, 10, 0.99, 0.95, 0.2, 0.0, 0.5, 0.5)
+
+
+def test_experiment_paper_values(compose_conf):
+    cfg = run_config(compose_conf, "experiment=paper")
+    assert cfg.env.observation == "paper" and cfg.ppo.gamma == 0.99
+    scale = list(EnvConfig().tracking_scale)
+    scale[7:10] = [50.0, 50.0, 50.0]
+    assert cfg.env.tracking_scale == tuple(scale)
+
+
+def test_train_modes_share_the_train_base(compose_conf):
+    for mode in ("rarl", "stochastic", "adversary_vs_uic"):
+        assert run_config(compose_conf, f"train={mode}").train == TrainConfig(mode=mode)
+
+
+def test_yaml_files_hold_no_copy_of_the_defaults():
+    """The group defaults extend ``base`` and set nothing; the train modes set only mode."""
+    for path in ("aircraft/cz150.yaml", "env/default.yaml", "ppo/default.yaml",
+                 "logging/default.yaml"):
+        assert yaml.safe_load((CONF / path).read_text()) == {"defaults": ["base", "_self_"]}, path
+    for mode in ("rarl", "stochastic", "adversary_vs_uic"):
+        data = yaml.safe_load((CONF / "train" / f"{mode}.yaml").read_text())
+        assert data == {"defaults": ["base", "_self_"], "mode": mode}
+    paper = yaml.safe_load((CONF / "ppo" / "paper.yaml").read_text())
+    assert paper == {"defaults": ["base", "_self_"], "gamma": 0.99}
+
+
+def test_register_configs_is_idempotent(compose_conf):
+    register_configs()
+    register_configs()
+    assert run_config(compose_conf) == RunConfig()
+
+
+def test_import_cz150_marl_does_not_import_hydra():
+    code = ("import sys, cz150_marl, cz150_marl.training.config, cz150_marl.evaluation.config, "
+            "cz150_marl.config_store; print('hydra' in sys.modules or 'omegaconf' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
