@@ -361,6 +361,12 @@ class FlightPolicy(nn.Module):
         d = torch.float64
         self.register_buffer("obs_offset", offset)
         self.register_buffer("obs_scale", scale)
+        # error channels (tracking errors, ground velocity, filtered errors): env.obs_squash
+        self.softsign = core.cfg.obs_squash == "softsign"
+        mask = torch.zeros(scale.shape[0], dtype=torch.bool)
+        mask[:13] = True
+        mask[27:] = True
+        self.register_buffer("squash_mask", mask)
         self.register_buffer("half_range", torch.tensor(core.cfg.action_half_range, dtype=d))
         cmd_min, cmd_max = command_limits(core.params, d)
         self.register_buffer("cmd_min", cmd_min)
@@ -406,6 +412,9 @@ class FlightPolicy(nn.Module):
         psi = torch.remainder(raw[:, 6:7] + math.pi, 2.0 * math.pi) - math.pi
         raw = torch.cat((raw[:, :6], psi, raw[:, 7:]), dim=-1)
         obs = (raw - self.obs_offset) / self.obs_scale
+        if self.softsign:  # the error channels: z / (1 + |z|) (env.obs_squash)
+            z = obs.clamp(-1e6, 1e6)
+            obs = torch.where(self.squash_mask, z / (1.0 + z.abs()), obs)
         obs = torch.where(torch.isnan(obs), torch.zeros_like(obs), obs)
         return obs.clamp(-1.0, 1.0)
 
@@ -766,7 +775,11 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         "input": {
             "name": "observation", "shape": ["N", len(channels)], "dtype": "float32",
             "normalisation": "obs = clip(nan_to_0((raw - offset) / scale), -1, 1) inside the "
-                             "graph; channel 6 (heading error) is wrapped to [-pi, pi) first",
+                             "graph; channel 6 (heading error) is wrapped to [-pi, pi) first"
+                             + ("; with obs_squash=softsign the error channels (0-12 and 27 "
+                                "on) are z / (1 + |z|) of z = (raw - offset) / scale instead "
+                                "of clipped" if cfg.env.obs_squash == "softsign" else ""),
+            "obs_squash": cfg.env.obs_squash,
             "frames": "errors are y_meas - y_ref at the virtual vehicle s_k; position "
                       "error in the path frame at s_k; rates body axes; f_b = F/m body axes",
             "channels": channels,

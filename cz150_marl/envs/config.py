@@ -1,4 +1,4 @@
-"""Typed configuration of the aircraft-vs-adversary game; mirrors ``conf/env/``.
+"""Typed configuration of the aircraft-vs-adversary game: the defaults of the Hydra group ``env``.
 
 docs/modelling.md describes the settings: "Disturbances", "Coefficient process", "Reset and
 termination".
@@ -110,6 +110,9 @@ class EnvConfig:
             integral_scale: the scale each filtered channel is divided by before clipping to
             [-1, 1]; empty = the channel's ``tracking_scale`` (docs/modelling.md,
             "Observation").
+        obs_squash: how the scaled error channels (tracking errors, ground velocity, filtered
+            errors) are bounded: "clip" to [-1, 1] (default) or "softsign", z / (1 + |z|),
+            which keeps the size of a large error visible (docs/modelling.md, "Observations").
         kappa_weights: relative frequency of each ``kappas`` entry when a reset draws its
             pattern (gammas stay uniform); empty = uniform, as the paper. A training-time
             reset distribution: evaluation always draws patterns uniformly
@@ -133,6 +136,7 @@ class EnvConfig:
     integral_channels: tuple[str, ...] = ()
     integral_tau: float = 5.0
     integral_scale: tuple[float, ...] = ()
+    obs_squash: str = "clip"
     kappa_weights: tuple[float, ...] = ()
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -169,6 +173,9 @@ class EnvConfig:
                                     or not all(s > 0 for s in self.integral_scale)):
             raise ValueError("env.integral_scale needs one positive value per integral channel "
                              "(or none: the channels' tracking_scale)")
+        if self.obs_squash not in ("clip", "softsign"):
+            raise ValueError(f"env.obs_squash must be 'clip' or 'softsign', "
+                             f"got {self.obs_squash!r}")
         if self.kappa_weights and (
                 len(self.kappa_weights) != len(self.kappas)
                 or not all(w >= 0 and math.isfinite(w) for w in self.kappa_weights)

@@ -360,6 +360,15 @@ class GameCore:
         return torch.stack((c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]),
                            dim=-1)
 
+    def squash(self, z: torch.Tensor) -> torch.Tensor:
+        """Bound scaled error channels: clip to [-1, 1], or softsign z / (1 + |z|)
+        (``env.obs_squash``); NaN stays NaN (the observation maps it to 0).
+        """
+        if self.cfg.obs_squash == "softsign":
+            z = z.clamp(-1e6, 1e6)
+            return z / (1.0 + z.abs())
+        return z.clamp(-1.0, 1.0)
+
     def margin(self, cmd: torch.Tensor, cmd_ref: torch.Tensor) -> torch.Tensor:
         """Control margin m (B, 4) in [0, 1]: 1 at cmd = cmd_ref, 0 at a limit (paper III-C)."""
         up = ((self.cmd_max - cmd) / (self.cmd_max - cmd_ref)).clamp(min=0.0)
@@ -380,7 +389,7 @@ class GameCore:
             error enters the next observation).
         """
         err, _, ref = self._errors(state, noisy=True)
-        e = (err / self.track_scale).clamp(-1.0, 1.0)
+        e = self.squash(err / self.track_scale)
         cmd_prev = state["cmd_prev"]
         margin = self.margin(cmd_prev, ref.delta_cmd)
         parts = [
@@ -394,10 +403,10 @@ class GameCore:
         extra = {}
         if self.observe_ground_velocity:
             gv = self.ground_velocity_error(state, ref, noisy=True)
-            parts.append((gv / self.ground_velocity_scale).clamp(-1.0, 1.0))
+            parts.append(self.squash(gv / self.ground_velocity_scale))
             extra["ground_velocity_error"] = gv
         if self.integral_index:
-            parts.append((state["integ"] / self.integral_scale).clamp(-1.0, 1.0))
+            parts.append(self.squash(state["integ"] / self.integral_scale))
             extra["integral_error"] = state["integ"]
         obs_air = torch.cat(parts, dim=-1)
         obs_adv = torch.cat((e, self.process.normalise(state["delta_c"])), dim=-1)
