@@ -11,6 +11,7 @@ Checkpoint grammar (:func:`resolve_checkpoint`):
 ==================  ==========================================================================
 ``final`` / ``""``  ``policies/<group>.pt``, else ``checkpoints/last.pt``
 ``last``            ``checkpoints/last.pt``
+``best``            ``checkpoints/best.pt`` (``train.select_best``: the best learning-curve score)
 ``iter_N`` / ``N``  ``checkpoints/iter_000N.pt`` (``iter_0042`` and ``42`` name the same file)
 a path              as given if it exists (or is absolute), else inside the run directory,
                     its ``checkpoints/`` or its ``policies/``
@@ -64,6 +65,8 @@ def resolve_checkpoint(run_dir: str | Path, checkpoint: str | int | Path | None 
     if c in ("", "final"):
         pol = run / "policies" / f"{group}.pt"
         return pol if pol.is_file() else run / "checkpoints" / "last.pt"
+    if c == "best":  # train.select_best
+        return run / "checkpoints" / "best.pt"
     if c == "last":
         return run / "checkpoints" / "last.pt"
     if c.isdigit():

@@ -1,16 +1,26 @@
 # @package _global_
 # The quick recipe (docs/learning.md; benchmarks/learning_check.py's default): the default
-# recipe under stochastic uncertainty (in wall time the aircraft learns fastest there, see
-# docs/learning.md), 256 envs x 64 steps (the same 16,384 samples per update as Table III),
-# 2,048-sample minibatches (8 per epoch instead of 256) and lr 1e-3; about 10 min here.
+# recipe under stochastic uncertainty (in wall time the aircraft learns fastest there), 256 envs
+# x 64 steps (the same 16,384 samples per update as Table III), 2,048-sample minibatches and
+# lr 1e-3; the aircraft also observes filtered airspeed / cross-track / height errors, error
+# channels are softsign-squashed instead of clipped, an early end costs 50, and the policy with
+# the best score on 100 validation trials (every 20 iterations) is the run's policy.
 defaults:
   - override /train: stochastic
 train:
-  n_iter: 1000
+  n_iter: 300
   n_envs: 256
-  eval_every: 100
+  eval_every: 20
+  eval_trials: 100
+  select_best: true
 ppo:
   n_steps: 64
   minibatch_size: 2048
   n_epochs: 10
   lr: 1.0e-3
+env:
+  integral_channels: [V_r, cross, down]
+  integral_scale: [2.0, 2.0, 2.0]
+  obs_squash: softsign
+  reward:
+    termination_penalty: 50.0

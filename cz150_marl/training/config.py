@@ -99,6 +99,12 @@ class TrainConfig:
             disturbances, patterns cycled) and log ``eval/mpe``, ``eval/maxpe``,
             ``eval/failure_rate`` and ``eval/full_mpe`` (the learning curve); 0 turns it off.
         eval_trials: number of those trials (seeds ``EVAL_BASE_SEED + k``).
+        select_best: keep the aircraft policy with the best learning-curve score,
+            ``eval/mpe / 3 m + eval/failure_rate / 2 %`` (each T1 target of docs/learning.md
+            counts as 1), in ``checkpoints/best.pt``, and deliver it as the run's policy
+            (``policies/<group>.pt``, checkpoint name ``final``) at the end; the learning-curve
+            trials are then validation trials, disjoint from evaluation's seeds. False: the
+            last iterate is the run's policy.
         num_threads: torch intra-op threads (``torch.set_num_threads``); 0 keeps torch's
             default. 1 is fastest for the paper's small batches (8 envs, minibatch 64) and for
             parallel sweeps: several threads on tiny tensors spin and oversubscribe the cores
@@ -118,6 +124,7 @@ class TrainConfig:
     adversary_share: float = 1.0
     eval_every: int = 10
     eval_trials: int = 20
+    select_best: bool = False
 
 
 @dataclass(frozen=True)
@@ -157,6 +164,9 @@ class RunConfig:
                 raise ValueError(f"{key} must be a non-negative integer, got {value!r}")
         if not 0.0 < t.adversary_share <= 1.0:
             raise ValueError(f"train.adversary_share must be in (0, 1], got {t.adversary_share!r}")
+        if t.select_best and (t.eval_every < 1 or t.mode == "adversary_vs_uic"):
+            raise ValueError("train.select_best needs the learning curve (train.eval_every > 0) "
+                             "and a trained aircraft (not adversary_vs_uic)")
         if t.eval_every > 0 and t.eval_trials < 1:
             raise ValueError("train.eval_trials must be >= 1 when train.eval_every > 0")
         if not isinstance(t.num_threads, int) or t.num_threads < 0:

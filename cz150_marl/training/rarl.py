@@ -61,6 +61,14 @@ CHECKPOINT_VERSION = 1
 EVAL_BASE_SEED = 3_000_000
 #: Learning-curve columns of metrics.csv (NaN in the rows of iterations not evaluated).
 EVAL_KEYS = ("eval/mpe", "eval/maxpe", "eval/failure_rate", "eval/full_mpe", "time/eval_s")
+#: ``train.select_best``: the learning-curve score, each T1 target (docs/learning.md) as 1.
+SELECT_SCALE = {"eval/mpe": 3.0, "eval/failure_rate": 0.02}
+SELECT_KEYS = ("eval/score", "eval/best_iteration")
+
+
+def selection_score(point: dict[str, float]) -> float:
+    """``eval/mpe / 3 m + eval/failure_rate / 0.02`` of a learning-curve point (lower is better)."""
+    return sum(point[k] / v for k, v in SELECT_SCALE.items())
 
 
 def _env_seed(seed: int, iteration: int) -> int:
@@ -135,6 +143,7 @@ class Trainer:
         # run killed between phases still logs a complete row for that iteration)
         self._pending: dict[str, Any] = {}
         self._eval_core = None
+        self._best = {"score": math.inf, "iteration": 0}  # train.select_best
 
     # ----------------------------------------------------------------- set-up
     def _make_env(self, seed: int) -> Cz150TorchRLEnv:
@@ -272,10 +281,11 @@ class Trainer:
         """Fly the deterministic aircraft policy on the fixed learning-curve trials.
 
         ``train.eval_trials`` trials (env seeds ``EVAL_BASE_SEED + k``, patterns cycled) under
-        stochastic uncertainty with the run's disturbances, eager on the CPU. Returns
-        ``eval/mpe``, ``eval/maxpe`` (means over trials, m), ``eval/failure_rate`` and
-        ``eval/full_mpe`` (an early termination counts the termination threshold for the rest
-        of the nominal episode); empty when the run trains no aircraft.
+        stochastic uncertainty with the run's disturbances, compiled when
+        ``train.compile_env``. Returns ``eval/mpe``, ``eval/maxpe`` (means over trials, m),
+        ``eval/failure_rate`` and ``eval/full_mpe`` (an early termination counts the
+        termination threshold for the rest of the nominal episode); empty when the run trains
+        no aircraft.
         """
         if "aircraft" not in self.groups:
             return {}
@@ -284,7 +294,10 @@ class Trainer:
 
         cfg = self.cfg
         if self._eval_core is None:
-            self._eval_core = make_core(cfg.env, "stochastic", cfg.aircraft)
+            # compiled with the env (one static batch of eval_trials): eager, a point of 200
+            # trials would cost more than the iterations between two points
+            self._eval_core = make_core(cfg.env, "stochastic", cfg.aircraft,
+                                        compile=cfg.train.compile_env)
         core = self._eval_core
         n = cfg.train.eval_trials
         net = policy_net(self.actor["aircraft"])
@@ -308,6 +321,7 @@ class Trainer:
             "optim": {g: o.state_dict() for g, o in self.optim.items()},
             "rng": rng_state(),
             "pending_metrics": dict(self._pending),
+            "best": dict(self._best),
         }
 
     def save_checkpoint(self, numbered: bool = False) -> Path:
@@ -336,6 +350,7 @@ class Trainer:
                              f"({type(exc).__name__}: {exc})") from exc
         self.iteration, self.phase = int(blob["iteration"]), int(blob["phase"])
         self._pending = dict(blob.get("pending_metrics", {}))
+        self._best = dict(blob.get("best", {"score": math.inf, "iteration": 0}))
         set_rng_state(blob["rng"])
 
     def save_policies(self) -> None:
@@ -418,10 +433,15 @@ class Trainer:
                     row = {"iteration": self.iteration}
                     if every > 0 and "aircraft" in self.groups:
                         row.update(dict.fromkeys(EVAL_KEYS, float("nan")))
+                        if self.cfg.train.select_best:
+                            row.update(dict.fromkeys(SELECT_KEYS, float("nan")))
                         if self.iteration % every == 0 or self.iteration == n_iter:
                             t3 = time.perf_counter()
-                            pending.update(self.learning_curve_point())
+                            point = self.learning_curve_point()
+                            pending.update(point)
                             pending["time/eval_s"] = time.perf_counter() - t3
+                            if self.cfg.train.select_best:
+                                pending.update(self._select(point))
                     row.update(pending)
                     pending.clear()
                     self._log(row)
@@ -447,8 +467,20 @@ class Trainer:
                 self._collector = None
             if self._tb:
                 self._tb.close()
+        if self.cfg.train.select_best and (self.ckpt_dir / "best.pt").is_file():
+            self.load_checkpoint(self.ckpt_dir / "best.pt")  # the run delivers the best policy
         self.save_policies()
         return row
+
+    def _select(self, point: dict[str, float]) -> dict[str, float]:
+        """``train.select_best``: keep the iteration's weights in ``checkpoints/best.pt`` when
+        its learning-curve score beats the best so far; the score and best iteration logged.
+        """
+        score = selection_score(point)
+        if score < self._best["score"]:
+            self._best = {"score": score, "iteration": self.iteration}
+            atomic_save(self.state_dict(), self.ckpt_dir / "best.pt")
+        return {"eval/score": score, "eval/best_iteration": float(self._best["iteration"])}
 
     def _truncate_metrics(self) -> None:
         """Drop metric rows past the restored iteration (a kill between log and checkpoint)."""

@@ -184,3 +184,38 @@ def test_linear_lr_schedule_anneals_and_compiled_equals_eager(tmp_path) -> None:
     assert const.ppo_update("aircraft", collect(const))["train/aircraft/lr"] == 1e-3
     with pytest.raises(ValueError, match="lr_schedule"):
         _lr_config("cosine", False)
+
+
+def test_select_best_delivers_the_best_scoring_iterate(tmp_path) -> None:
+    """train.select_best: checkpoints/best.pt holds the iterate with the lowest learning-curve
+    score, the run's policies/aircraft.pt is that iterate, the metrics log the score."""
+    import csv
+    import dataclasses
+
+    import pytest
+
+    from cz150_marl.evaluation.policies import load_group_policy
+    from cz150_marl.training.rarl import selection_score
+
+    base = tiny_config(mode="stochastic")
+    cfg = dataclasses.replace(
+        base, train=dataclasses.replace(base.train, n_iter=4, eval_every=1, eval_trials=2,
+                                        select_best=True),
+        logging=dataclasses.replace(base.logging, csv=True))
+    Trainer(cfg, tmp_path).run()
+    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    scores = [float(r["eval/score"]) for r in rows]
+    for r, s in zip(rows, scores, strict=True):
+        assert s == pytest.approx(selection_score(
+            {"eval/mpe": float(r["eval/mpe"]), "eval/failure_rate": float(r["eval/failure_rate"])}))
+    best_it = 1 + min(range(len(scores)), key=lambda i: scores[i])  # first minimum wins
+    assert int(float(rows[-1]["eval/best_iteration"])) == best_it
+    best = torch.load(tmp_path / "checkpoints" / "best.pt", weights_only=False)
+    assert best["iteration"] == best_it and best["best"]["iteration"] == best_it
+    pol, it, _ = load_group_policy(tmp_path, "final", "aircraft", cfg=cfg)
+    pol_best, it_best, _ = load_group_policy(tmp_path, "best", "aircraft", cfg=cfg)
+    assert it == it_best == best_it
+    x = torch.rand(5, 30) * 2 - 1
+    assert torch.equal(pol(x), pol_best(x))
+    with pytest.raises(ValueError, match="select_best"):
+        dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, eval_every=0))
