@@ -21,6 +21,11 @@ from cz150_marl import export as E
 
 ROOT = Path(__file__).resolve().parents[1]
 DEPLOY_REASON = "the 'deploy' extra is not installed: pip install 'cz150-marl[deploy]'"
+#: The smoke run observes what the quick recipe observes (the 30 default channels, then the
+#: filtered errors, softsign-squashed), so the export is checked on the larger layout.
+CHANNELS = ("V_r", "cross", "down")
+RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]",
+              "env.obs_squash=softsign")
 
 
 def _need_deploy() -> None:
@@ -32,7 +37,8 @@ def _need_deploy() -> None:
 def run_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("smoke_run")
     cmd = [sys.executable, "train.py", "experiment=smoke", f"hydra.run.dir={out}",
-           "train.n_iter=1", "logging.tensorboard=false", "logging.progress=false"]
+           "train.n_iter=1", "logging.tensorboard=false", "logging.progress=false",
+           *RECIPE_OBS]
     env = dict(os.environ, OMP_NUM_THREADS="1")
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
@@ -55,7 +61,7 @@ def test_checkpoint_and_policy_file_give_the_same_policy(run_dir):
     a = E.load_run(run_dir)  # policies/aircraft.pt
     b = E.load_run(run_dir, "checkpoints/last.pt")
     assert a.checkpoint.name == "aircraft.pt" and b.checkpoint.name == "last.pt"
-    x = torch.randn(16, 30).clamp(-1, 1)
+    x = torch.randn(16, 33).clamp(-1, 1)
     with torch.no_grad():
         assert torch.equal(a.aircraft.mean(x), b.aircraft.mean(x))
     assert b.adversary is not None and a.config_hash == b.config_hash
@@ -144,7 +150,11 @@ def test_export_parity_and_sidecar(exported, run_dir):
     names = [c["name"] for c in side["input"]["channels"]]
     from cz150_marl.envs.channels import aircraft_obs_names
 
-    assert names == list(aircraft_obs_names("ground_velocity"))
+    assert names == list(aircraft_obs_names("ground_velocity", CHANNELS))
+    assert names[-3:] == ["int_V_r", "int_cross", "int_down"]
+    assert [c["scale"] for c in side["input"]["channels"][-3:]] == [2.0, 2.0, 2.0]
+    assert side["error_filter"]["channels"] == list(CHANNELS)
+    assert side["error_filter"]["tau_s"] == 5.0 and side["input"]["obs_squash"] == "softsign"
     assert [o["name"] for o in side["outputs"]] == ["action", "delta_cmd_offset", "delta_cmd",
                                                    "pwm"]
     assert side["dt"] == 0.04 and len(side["trim_table"]["trims"]) == 21
@@ -197,25 +207,3 @@ def test_cli_exit_codes(monkeypatch, capsys):
     assert "parity check FAILED" in capsys.readouterr().err
     monkeypatch.undo()
     assert E.main(["/nonexistent/run", "--n-parity", "0"]) in (1, 3)
-
-
-def test_export_with_filtered_error_channels(tmp_path):
-    """A run observing filtered errors exports them: channels, the sidecar's error_filter and
-    the parity check over closed-loop rollouts (the filter state comes from the rollouts)."""
-    _need_deploy()
-    out = tmp_path / "run"
-    cmd = [sys.executable, "train.py", "experiment=smoke", f"hydra.run.dir={out}",
-           "train.n_iter=1", "logging.tensorboard=false", "logging.progress=false",
-           "env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]"]
-    env = dict(os.environ, OMP_NUM_THREADS="1")
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
-    onnx = tmp_path / "policy.onnx"
-    assert E.main([str(out), "--out", str(onnx), "--n-parity", "512"]) == 0
-    side = json.loads(onnx.with_suffix(".json").read_text())
-    names = [c["name"] for c in side["input"]["channels"]]
-    assert names[-3:] == ["int_V_r", "int_cross", "int_down"] and len(names) == 33
-    assert [c["scale"] for c in side["input"]["channels"][-3:]] == [2.0, 2.0, 2.0]
-    assert side["error_filter"]["channels"] == ["V_r", "cross", "down"]
-    assert side["error_filter"]["tau_s"] == 5.0
-    assert side["parity"]["normalise_vs_env/observation"] <= 1e-5
