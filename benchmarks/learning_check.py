@@ -1,7 +1,8 @@
 """Does training learn to fly? A run from scratch, then its aircraft vs the UIC on the same trials.
 
-Trains a run with ``train.py`` (default: ``experiment=quick``, the quick recipe: RARL, about
-10 min of training on 2 cores; pass other Hydra overrides after ``--``), then flies its final
+Trains a run with ``train.py`` (default: ``experiment=quick``, the quick recipe: stochastic
+uncertainty, filtered errors, softsign, the best of 300 iterations on validation trials; pass
+other Hydra overrides after ``--``, and then name ``experiment=quick`` too), then flies its final
 deterministic aircraft policy, the switched UIC baseline and the zero-action controller on the
 same ``--trials`` trials (stochastic uncertainty, full disturbances, common random numbers) and
 prints, per controller, the raw MPE and MaxPE (means over trials, each trial over the steps it

@@ -4,14 +4,14 @@
 # x 64 steps (the same 16,384 samples per update as Table III), 2,048-sample minibatches and
 # lr 1e-3; the aircraft also observes filtered airspeed / cross-track / height errors, error
 # channels are softsign-squashed instead of clipped, an early end costs 50, and the policy with
-# the best score on 100 validation trials (every 20 iterations) is the run's policy.
+# the best score on 200 validation trials (every 10 iterations) is the run's policy.
 defaults:
   - override /train: stochastic
 train:
-  n_iter: 300
+  n_iter: 250
   n_envs: 256
-  eval_every: 20
-  eval_trials: 100
+  eval_every: 10
+  eval_trials: 200
   select_best: true
 ppo:
   n_steps: 64

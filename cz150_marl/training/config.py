@@ -100,9 +100,10 @@ class TrainConfig:
             ``eval/failure_rate`` and ``eval/full_mpe`` (the learning curve); 0 turns it off.
         eval_trials: number of those trials (seeds ``EVAL_BASE_SEED + k``).
         select_best: keep the aircraft policy with the best learning-curve score,
-            ``eval/mpe / 3 m + eval/failure_rate / 2 %`` (each T1 target of docs/learning.md
-            counts as 1), in ``checkpoints/best.pt``, and deliver it as the run's policy
-            (``policies/<group>.pt``, checkpoint name ``final``) at the end; the learning-curve
+            ``eval/mpe / 3 m + eval/maxpe / 8 m + eval/failure_rate / 2 %`` (each T1 target of
+            docs/learning.md counts as 1), in ``checkpoints/best.pt``, and deliver it as the
+            run's policy (``policies/<group>.pt``, checkpoint name ``final``) at the end; the
+            learning-curve
             trials are then validation trials, disjoint from evaluation's seeds. False: the
             last iterate is the run's policy.
         num_threads: torch intra-op threads (``torch.set_num_threads``); 0 keeps torch's

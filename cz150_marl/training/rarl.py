@@ -62,12 +62,14 @@ EVAL_BASE_SEED = 3_000_000
 #: Learning-curve columns of metrics.csv (NaN in the rows of iterations not evaluated).
 EVAL_KEYS = ("eval/mpe", "eval/maxpe", "eval/failure_rate", "eval/full_mpe", "time/eval_s")
 #: ``train.select_best``: the learning-curve score, each T1 target (docs/learning.md) as 1.
-SELECT_SCALE = {"eval/mpe": 3.0, "eval/failure_rate": 0.02}
+SELECT_SCALE = {"eval/mpe": 3.0, "eval/maxpe": 8.0, "eval/failure_rate": 0.02}
 SELECT_KEYS = ("eval/score", "eval/best_iteration")
 
 
 def selection_score(point: dict[str, float]) -> float:
-    """``eval/mpe / 3 m + eval/failure_rate / 0.02`` of a learning-curve point (lower is better)."""
+    """``mpe / 3 m + maxpe / 8 m + failure_rate / 0.02`` of a learning-curve point (lower is
+    better).
+    """
     return sum(point[k] / v for k, v in SELECT_SCALE.items())
 
 

@@ -73,7 +73,7 @@ def test_composed_groups_equal_the_stored_nodes(compose_conf):
     (["experiment=paper"], {"ppo.gamma", "env.observation", "env.tracking_scale"}),
     (["experiment=fast"], {"train.n_envs", "ppo.n_steps", "ppo.minibatch_size", "ppo.lr"}),
     (["experiment=quick"], {"train.mode", "env.uncertainty", "train.n_iter", "train.n_envs",
-                            "train.eval_every", "train.eval_trials", "train.select_best",
+                            "train.eval_trials", "train.select_best",
                             "ppo.n_steps", "ppo.minibatch_size", "ppo.lr",
                             "env.integral_channels", "env.integral_scale", "env.obs_squash",
                             "env.reward.termination_penalty"}),

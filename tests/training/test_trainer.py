@@ -207,7 +207,7 @@ def test_select_best_delivers_the_best_scoring_iterate(tmp_path) -> None:
     scores = [float(r["eval/score"]) for r in rows]
     for r, s in zip(rows, scores, strict=True):
         assert s == pytest.approx(selection_score(
-            {"eval/mpe": float(r["eval/mpe"]), "eval/failure_rate": float(r["eval/failure_rate"])}))
+            {k: float(r[k]) for k in ("eval/mpe", "eval/maxpe", "eval/failure_rate")}))
     best_it = 1 + min(range(len(scores)), key=lambda i: scores[i])  # first minimum wins
     assert int(float(rows[-1]["eval/best_iteration"])) == best_it
     best = torch.load(tmp_path / "checkpoints" / "best.pt", weights_only=False)
