@@ -59,7 +59,6 @@ import math
 import platform
 import sys
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -76,6 +75,7 @@ from cz150_marl.envs.channels import (
     aircraft_obs_names,
 )
 from cz150_marl.envs.core import GameCore
+from cz150_marl.evaluation.trials import Controller
 from cz150_marl.physics import state as S
 from cz150_marl.physics.actuators import command_limits, command_to_pwm
 from cz150_marl.runs import load_run_config, resolve_checkpoint
@@ -94,9 +94,7 @@ __all__ = [
     "load_run",
     "load_run_config",
     "make_core",
-    "fly_episodes",
     "onnx_controller",
-    "torch_controller",
     "observation_normaliser",
     "raw_observation",
     "collect_observations",
@@ -320,22 +318,10 @@ def observation_normaliser(core: GameCore) -> tuple[torch.Tensor, torch.Tensor]:
 
 def raw_observation(core: GameCore, state: dict[str, torch.Tensor],
                     obs: dict[str, torch.Tensor]) -> torch.Tensor:
-    """The physical observation (B, obs_dim) the exported model takes, from a core state.
-
-    Args:
-        core: the game.
-        state: its state dict.
-        obs: ``core.observe(state)``.
-
+    """The physical observation (B, obs_dim) the exported model takes
+    (:meth:`GameCore.raw_observation`).
     """
-    cmd_ref, cmd_prev = obs["cmd_ref"], state["cmd_prev"]
-    parts = [obs["tracking_error"], cmd_ref, cmd_prev, core.margin(cmd_prev, cmd_ref),
-             obs["kappa"].unsqueeze(-1), obs["gamma"].unsqueeze(-1)]
-    if core.observe_ground_velocity:
-        parts.append(obs["ground_velocity_error"])
-    if core.integral_index:
-        parts.append(obs["integral_error"])
-    return torch.cat(parts, dim=-1)
+    return core.raw_observation(state, obs)
 
 
 class FlightPolicy(nn.Module):
@@ -487,21 +473,8 @@ def collect_observations(run: RunPolicy, n: int = 4096, n_envs: int = 32, seed: 
     return raw, env_obs, mode
 
 
-Controller = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
-
-
-def torch_controller(net: GaussianPolicyNet) -> Controller:
-    """The trained policy as the simulator sees it: env observation -> mean action."""
-
-    def act(raw: torch.Tensor, env_obs: torch.Tensor) -> torch.Tensor:
-        with torch.no_grad():
-            return net.mean(env_obs.float())
-
-    return act
-
-
 def onnx_controller(path: str | Path, half_range: tuple[float, ...] | torch.Tensor
-                    ) -> Controller:
+                    ) -> Controller:  # for evaluation.trials.fly_episodes
     """An exported model as a controller: physical observation -> ONNX Runtime -> action.
 
     The ONNX ``delta_cmd_offset`` (physical units) is divided by the action half-ranges so the
@@ -517,69 +490,6 @@ def onnx_controller(path: str | Path, half_range: tuple[float, ...] | torch.Tens
         return torch.from_numpy(offset / half).to(env_obs.dtype)
 
     return act
-
-
-def fly_episodes(core: GameCore, controllers: dict[str, Controller], seed: int = 0,
-                 pattern: int | None = None, max_steps: int | None = None,
-                 adversary: GaussianPolicyNet | None = None) -> dict[str, dict[str, Any]]:
-    """Fly one trial per controller, all with the same trial seed, in one batch.
-
-    Trial ``seed`` is the environment seed with episode counter 0: the first episode of
-    sub-env 0 of ``make_torchrl_env(seed=seed)`` (same pattern, wind, turbulence, noise,
-    delay). The episode runs until it terminates, truncates, or ``max_steps``.
-
-    Args:
-        core: the game (its uncertainty mode decides what Delta_C does).
-        controllers: name -> ``act(raw_obs (B, obs_dim), env_obs (B, obs_dim)) -> action (B, 4)``.
-        seed: trial seed.
-        pattern: optional pattern index (default: drawn from the seed).
-        max_steps: optional cap on the number of steps.
-        adversary: the adversary net, needed in ``adversarial`` mode.
-
-    Returns:
-        name -> ``{"mpe", "maxpe", "steps", "failed", "path_error", "pattern", "horizon"}``
-        (MPE / MaxPE [m] over the true path errors after each step; ``failed``: terminated
-        early; ``horizon``: the step budget).
-
-    """
-    names = list(controllers)
-    b = len(names)
-    seeds = torch.full((b,), int(seed), dtype=torch.long)
-    pat = None if pattern is None else torch.full((b,), int(pattern), dtype=torch.long)
-    state = core.initial_state(seeds, torch.zeros(b, dtype=torch.long), pattern=pat)
-    if core.cfg.uncertainty == "adversarial" and adversary is None:
-        raise ValueError("adversarial mode needs the run's adversary policy")
-    pattern_used = [int(v) for v in state["pattern"]]
-    horizon = int(core.n_steps[state["pattern"][0]])
-    if max_steps is not None:
-        horizon = min(horizon, int(max_steps))
-    alive = torch.ones(b, dtype=torch.bool)
-    failed = torch.zeros(b, dtype=torch.bool)
-    steps = torch.zeros(b, dtype=torch.long)
-    errors: list[torch.Tensor] = []
-    for _ in range(horizon):
-        obs = core.observe(state)
-        raw = raw_observation(core, state, obs)
-        env_obs = obs["aircraft"]
-        action = torch.cat([controllers[n](raw[i:i + 1], env_obs[i:i + 1])
-                            for i, n in enumerate(names)])
-        adv = _act(adversary, obs["adversary"]) if core.cfg.uncertainty == "adversarial" \
-            else None
-        state, out = core.step(state, action.to(core.dtype), adv)
-        errors.append(torch.where(alive, out["path_error"], torch.nan))
-        steps += alive.long()
-        failed |= alive & out["terminated"]
-        alive &= ~(out["terminated"] | out["truncated"])
-        if not alive.any():
-            break
-    err = torch.stack(errors, dim=1).double()  # (b, T), NaN after the end
-    res = {}
-    for i, n in enumerate(names):
-        e = err[i, : int(steps[i])]
-        res[n] = {"mpe": float(e.mean()), "maxpe": float(e.max()), "steps": int(steps[i]),
-                  "failed": bool(failed[i]), "path_error": e.numpy(),
-                  "pattern": pattern_used[i], "horizon": horizon}
-    return res
 
 
 # ------------------------------------------------------------------------- ONNX + parity

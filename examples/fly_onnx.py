@@ -25,14 +25,13 @@ import json
 import sys
 from pathlib import Path
 
+from cz150_marl.evaluation.trials import fly_episodes, torch_controller
 from cz150_marl.export import (
-    fly_episodes,
     load_run,
     load_run_config,
     make_core,
     onnx_controller,
     require_deploy,
-    torch_controller,
 )
 
 

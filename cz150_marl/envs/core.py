@@ -422,6 +422,21 @@ class GameCore:
             **extra,
         }
 
+    def raw_observation(self, state: dict[str, torch.Tensor],
+                        obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The aircraft observation in physical units (B, obs_dim), before scaling: tracking
+        error, delta_cmd_ref, delta_cmd_{k-1}, margin, kappa, gamma[, ground-velocity error]
+        [, filtered errors] (what an exported policy takes; ``obs`` = ``observe(state)``).
+        """
+        cmd_ref, cmd_prev = obs["cmd_ref"], state["cmd_prev"]
+        parts = [obs["tracking_error"], cmd_ref, cmd_prev, self.margin(cmd_prev, cmd_ref),
+                 obs["kappa"].unsqueeze(-1), obs["gamma"].unsqueeze(-1)]
+        if self.observe_ground_velocity:
+            parts.append(obs["ground_velocity_error"])
+        if self.integral_index:
+            parts.append(obs["integral_error"])
+        return torch.cat(parts, dim=-1)
+
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:
         """The step-info entries with neutral values (what reset reports)."""
         z = torch.zeros(b, dtype=self.dtype, device=self.device)

@@ -35,7 +35,8 @@ from cz150_marl.envs.policy import reset_policy
 from cz150_marl.evaluation.metrics import METRIC_COLUMNS, TrialAccumulator
 
 __all__ = ["CONDITIONS", "make_core", "trial_seeds", "trial_patterns", "exogenous",
-           "run_trials", "record_episode", "EpisodeRecord"]
+           "run_trials", "record_episode", "EpisodeRecord", "Controller", "torch_controller",
+           "fly_episodes"]
 
 #: Evaluation conditions = env uncertainty modes (docs/modelling.md, "Coefficient process").
 CONDITIONS = ("stochastic", "adversarial", "none")
@@ -287,3 +288,83 @@ def record_episode(core: GameCore, policy: Callable[..., torch.Tensor], seed: in
         pattern=tuple(core.bank.patterns[p_idx]), seed=int(seed), terminated=terminated,
     )
 
+
+# ------------------------------------------------- single trials side by side (ONNX examples)
+#: ``act(raw_obs (B, obs_dim), env_obs (B, obs_dim)) -> action (B, 4)``: a controller that may
+#: read the physical observation (an exported model) or the env's normalised one.
+Controller = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def torch_controller(net: Any) -> Controller:
+    """A trained policy net as the simulator sees it: env observation -> mean action."""
+
+    def act(raw: torch.Tensor, env_obs: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return net.mean(env_obs.float())
+
+    return act
+
+
+def fly_episodes(core: GameCore, controllers: dict[str, Controller], seed: int = 0,
+                 pattern: int | None = None, max_steps: int | None = None,
+                 adversary: Any = None) -> dict[str, dict[str, Any]]:
+    """Fly one trial per controller, all with the same trial seed, in one batch.
+
+    Trial ``seed`` is the environment seed with episode counter 0: the first episode of
+    sub-env 0 of ``make_torchrl_env(seed=seed)`` (same pattern, wind, turbulence, noise,
+    delay). The episode runs until it terminates, truncates, or ``max_steps``.
+
+    Args:
+        core: the game (its uncertainty mode decides what Delta_C does).
+        controllers: name -> ``act(raw_obs (B, obs_dim), env_obs (B, obs_dim)) -> action (B, 4)``.
+        seed: trial seed.
+        pattern: optional pattern index (default: drawn from the seed).
+        max_steps: optional cap on the number of steps.
+        adversary: the adversary net, needed in ``adversarial`` mode.
+
+    Returns:
+        name -> ``{"mpe", "maxpe", "steps", "failed", "path_error", "pattern", "horizon"}``
+        (MPE / MaxPE [m] over the true path errors after each step; ``failed``: terminated
+        early; ``horizon``: the step budget).
+
+    """
+    names = list(controllers)
+    b = len(names)
+    seeds = torch.full((b,), int(seed), dtype=torch.long)
+    pat = None if pattern is None else torch.full((b,), int(pattern), dtype=torch.long)
+    state = core.initial_state(seeds, torch.zeros(b, dtype=torch.long), pattern=pat)
+    if core.cfg.uncertainty == "adversarial" and adversary is None:
+        raise ValueError("adversarial mode needs the run's adversary policy")
+    pattern_used = [int(v) for v in state["pattern"]]
+    horizon = int(core.n_steps[state["pattern"][0]])
+    if max_steps is not None:
+        horizon = min(horizon, int(max_steps))
+    alive = torch.ones(b, dtype=torch.bool)
+    failed = torch.zeros(b, dtype=torch.bool)
+    steps = torch.zeros(b, dtype=torch.long)
+    errors: list[torch.Tensor] = []
+    for _ in range(horizon):
+        obs = core.observe(state)
+        raw = core.raw_observation(state, obs)
+        env_obs = obs["aircraft"]
+        action = torch.cat([controllers[n](raw[i:i + 1], env_obs[i:i + 1])
+                            for i, n in enumerate(names)])
+        adv = None
+        if core.cfg.uncertainty == "adversarial":
+            with torch.no_grad():
+                adv = adversary.mean(obs["adversary"].float()).to(obs["adversary"].dtype)
+        state, out = core.step(state, action.to(core.dtype), adv)
+        errors.append(torch.where(alive, out["path_error"], torch.nan))
+        steps += alive.long()
+        failed |= alive & out["terminated"]
+        alive &= ~(out["terminated"] | out["truncated"])
+        if not alive.any():
+            break
+    err = torch.stack(errors, dim=1).double()  # (b, T), NaN after the end
+    res = {}
+    for i, n in enumerate(names):
+        e = err[i, : int(steps[i])]
+        res[n] = {"mpe": float(e.mean()), "maxpe": float(e.max()), "steps": int(steps[i]),
+                  "failed": bool(failed[i]), "path_error": e.numpy(),
+                  "pattern": pattern_used[i], "horizon": horizon}
+    return res
