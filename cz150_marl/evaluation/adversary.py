@@ -15,6 +15,7 @@ and otherwise fails with the command to run. Which adversary was used is recorde
 
 from __future__ import annotations
 
+import logging
 import subprocess
 import sys
 import warnings
@@ -33,6 +34,7 @@ from cz150_marl.evaluation.policies import (
 )
 
 __all__ = ["AdversaryInfo", "resolve_adversary", "find_adversary_runs", "train_adversary"]
+log = logging.getLogger(__name__)
 
 TRAIN_COMMAND = "python train.py train=adversary_vs_uic"
 
@@ -96,7 +98,7 @@ def train_adversary(cfg: AdversaryConfig, repo: Path | None = None) -> Path:
         raise ValueError(f"cannot train the evaluation adversary: {script} not found")
     cmd = [sys.executable, str(script), "train=adversary_vs_uic",
            f"hydra.run.dir={cfg.make_dir}", *cfg.make_overrides]
-    print("training the evaluation adversary:", " ".join(cmd), flush=True)
+    log.info("training the evaluation adversary: %s", " ".join(cmd))
     proc = subprocess.run(cmd, cwd=Path.cwd())
     if proc.returncode != 0:
         raise ValueError(f"training the evaluation adversary failed ({proc.returncode}): "

@@ -23,6 +23,7 @@ collector's in-flight episodes are not part of a checkpoint.
 from __future__ import annotations
 
 import csv
+import logging
 import math
 import time
 from collections.abc import Iterator
@@ -59,6 +60,7 @@ __all__ = ["Trainer", "CHECKPOINT_VERSION", "EVAL_BASE_SEED"]
 CHECKPOINT_VERSION = 1
 #: First env seed of the learning-curve trials (apart from evaluate.py's and learning_check's).
 EVAL_BASE_SEED = 3_000_000
+log = logging.getLogger(__name__)
 #: Learning-curve columns of metrics.csv (NaN in the rows of iterations not evaluated).
 EVAL_KEYS = ("eval/mpe", "eval/maxpe", "eval/failure_rate", "eval/full_mpe", "time/eval_s")
 #: ``train.select_best``: the learning-curve score, each T1 target (docs/learning.md) as 1.
@@ -456,9 +458,8 @@ class Trainer:
                                                         or self.iteration == n_iter):
                         err = next((v for k, v in row.items()
                                     if k.endswith("/path_error_mean")), float("nan"))
-                        print(f"{self.cfg.train.mode} {self.iteration}/{n_iter}  "
-                              f"path_err {err:.2f} m  "
-                              f"{time.perf_counter() - t_run:.0f} s", flush=True)
+                        log.info("%s %d/%d  path_err %.2f m  %.0f s", self.cfg.train.mode,
+                                 self.iteration, n_iter, err, time.perf_counter() - t_run)
                 else:
                     self.save_checkpoint()
         finally:
