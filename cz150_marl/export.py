@@ -68,6 +68,8 @@ import torch
 from torch import nn
 
 from cz150_marl.envs.channels import (
+    ADVERSARY_OBS_NAMES,
+    AIRCRAFT_OBS_NAMES,
     GAMMA_SCALE,
     KAPPA_SCALE,
     TRACKING_NAMES,
@@ -82,6 +84,10 @@ from cz150_marl.runs import load_run_config, resolve_checkpoint
 from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.config import RunConfig
 from cz150_marl.training.models import GaussianPolicyNet, make_actor, policy_net
+
+_N_TRACK = len(TRACKING_NAMES)  # 13 tracking errors lead the aircraft observation
+_N_PAPER = len(AIRCRAFT_OBS_NAMES)  # the paper's 27 channels; extensions follow
+_ADV_OBS, _ADV_ACT = len(ADVERSARY_OBS_NAMES), S.DELTA_C_DIM
 
 __all__ = [
     "DEPLOY_HINT",
@@ -267,8 +273,8 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
             raise ValueError(f"{path}: training checkpoint holds no aircraft actor")
         net = _net_from_actor_state(path, actors["aircraft"], "aircraft", od, ad, hidden)
         if "adversary" in actors:
-            adversary = _net_from_actor_state(path, actors["adversary"], "adversary", 19, 6,
-                                              hidden)
+            adversary = _net_from_actor_state(path, actors["adversary"], "adversary",
+                                              _ADV_OBS, _ADV_ACT, hidden)
         iteration = blob.get("iteration")
     elif "state_dict" in blob and "obs_dim" in blob:  # save_policy file
         meta = blob.get("metadata") or {}
@@ -281,7 +287,7 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
         adv_path = path.parent / "adversary.pt"
         if adv_path.is_file():
             ablob = load_file(adv_path)
-            adversary = _net_from_policy_blob(adv_path, ablob, 19, 6)
+            adversary = _net_from_policy_blob(adv_path, ablob, _ADV_OBS, _ADV_ACT)
     else:
         raise ValueError(f"{path}: not a cz150_marl training checkpoint or policy file "
                          f"(keys: {sorted(blob)[:8]})")
@@ -304,7 +310,7 @@ def observation_normaliser(core: GameCore) -> tuple[torch.Tensor, torch.Tensor]:
     f = torch.float32
     mid, half = core.cmd_mid.to(f), core.cmd_half.to(f)
     zeros = torch.zeros
-    offset = torch.cat((zeros(13), mid, mid, zeros(4), zeros(2)))
+    offset = torch.cat((zeros(_N_TRACK), mid, mid, zeros(4), zeros(2)))
     scale = torch.cat((core.track_scale.to(f), half, half, torch.ones(4),
                        torch.tensor([KAPPA_SCALE, GAMMA_SCALE], dtype=f)))
     if core.observe_ground_velocity:
@@ -350,8 +356,8 @@ class FlightPolicy(nn.Module):
         # error channels (tracking errors, ground velocity, filtered errors): env.obs_squash
         self.softsign = core.cfg.obs_squash == "softsign"
         mask = torch.zeros(scale.shape[0], dtype=torch.bool)
-        mask[:13] = True
-        mask[27:] = True
+        mask[:_N_TRACK] = True
+        mask[_N_PAPER:] = True
         self.register_buffer("squash_mask", mask)
         self.register_buffer("half_range", torch.tensor(core.cfg.action_half_range, dtype=d))
         cmd_min, cmd_max = command_limits(core.params, d)
@@ -406,7 +412,7 @@ class FlightPolicy(nn.Module):
 
     def forward(self, observation: torch.Tensor) -> tuple[torch.Tensor, ...]:
         a = self.mean(self.normalise(observation))
-        ref = observation[:, 13:17].double()
+        ref = observation[:, _N_TRACK:_N_TRACK + 4].double()
         cmd = ref + a.double().clamp(-1.0, 1.0) * self.half_range
         cmd = torch.minimum(torch.maximum(cmd, self.cmd_min), self.cmd_max)
         out = (a, cmd - ref, cmd)
