@@ -110,7 +110,12 @@ class Cz150ParallelEnv(ParallelEnv):
     is 1 at the trim command and 0 at a limit. Channels 27-29 are the GPS ground velocity
     (noise std ``disturbances.gps_velocity_std``, 0.1 / 0.1 / 0.2 m/s N E D) minus V_r times
     the reference's unit tangent, in the path frame: without them a memoryless policy cannot
-    tell a crab into the wind from a drift off the path (docs/learning.md).
+    tell a crab into the wind from a drift off the path (docs/learning.md). Two options of
+    the quick recipe extend the layout (off by default): ``integral_channels`` (e.g.
+    ``("V_r", "cross", "down")``) appends ``int_<name>``, the on-board moving average
+    (``integral_tau``, 5 s) of those measured errors divided by ``integral_scale``; and
+    ``obs_squash="softsign"`` maps the error channels (0-12, 27 on) to z / (1 + |z|) of the
+    scaled error z instead of clipping (docs/modelling.md, "Observations").
 
     =====  =============  ==============================================  =====  =========  ======
     index  name           meaning                                         unit   offset     scale
