@@ -34,12 +34,21 @@ __all__ = [
     "dryden_parameters",
     "sample_wind",
     "SENSOR_NAMES",
+    "SENSOR_DIM",
 ]
 
 FT = 0.3048
 KT = 0.514444
 
 SENSOR_NAMES = ("p", "q", "r", "V_r", "phi", "theta", "psi", "x", "y", "z", "f_x", "f_y", "f_z")
+#: Named entries of the 13-value measurement vector (SENSOR_NAMES order).
+SENSOR_DIM = len(SENSOR_NAMES)
+SENSOR_RATES = slice(0, 3)
+SENSOR_AIRSPEED = 3
+SENSOR_ROLL_PITCH = slice(4, 6)
+SENSOR_PSI = 6
+SENSOR_POS = slice(7, 10)
+SENSOR_FB = slice(10, 13)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from cz150_marl.aircraft import AircraftParams
+from cz150_marl.physics import state as S
 from cz150_marl.trim import Trim, trim
 
 __all__ = [
@@ -199,8 +200,8 @@ class ReferencePath:
             if mask.any():
                 rows[mask] = _segment_kinematics(seg, (flat[mask] - seg.s_start) / self.airspeed)
         states = np.stack([self.segments[i].trim.state for i in idx]).copy()
-        states[:, 0:3] = rows[:, _X:_Z + 1]
-        states[:, 8] = rows[:, _PSI]
+        states[:, S.POS] = rows[:, _X:_Z + 1]
+        states[:, S.PSI] = rows[:, _PSI]
         shape = s.shape
         return {
             "position": rows[:, _X:_Z + 1].reshape(*shape, 3),

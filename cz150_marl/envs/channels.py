@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+from cz150_marl.physics.state import DELTA_C_NAMES
+
 __all__ = ["TRACKING_NAMES", "TRACKING_SCALE", "WIDE_TRACKING_SCALE", "TRACKING_UNITS",
            "AIRCRAFT_OBS_NAMES",
            "GROUND_VELOCITY_NAMES", "GROUND_VELOCITY_SCALE", "OBSERVATIONS",
@@ -57,9 +59,7 @@ def aircraft_obs_names(observation: str = "paper",
     return names + tuple(f"int_{n}" for n in integral_channels)
 
 
-ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + (
-    "dCX", "dCY", "dCZ", "dCL", "dCM", "dCN",
-)
+ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + DELTA_C_NAMES
 #: Named reward terms (summed into the aircraft reward; the adversary gets the negative).
 REWARD_TERMS = ("tracking_rates", "tracking_attitude", "tracking_position", "tracking_airspeed",
                 "margin", "rate", "termination")

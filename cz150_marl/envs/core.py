@@ -38,6 +38,7 @@ from typing import Any
 
 import torch
 
+from cz150_marl import disturbances as D
 from cz150_marl import rng
 from cz150_marl.aircraft import AircraftParams
 from cz150_marl.disturbances import DrydenModel, sample_wind
@@ -208,7 +209,7 @@ class GameCore:
         ref = self.bank.lookup(pattern, torch.zeros(b, dtype=dt, device=dev))
         x = ref.state.clone()
         x[:, S.POS] = ref.position
-        x[:, 8] = ref.psi
+        x[:, S.PSI] = ref.psi
         n = rng.box_muller(ur[:, 8:32])
         oc = self.cfg.initial_offset
         x[:, S.POS] += oc.position * n[:, 0:3]
@@ -326,17 +327,17 @@ class GameCore:
             dim=-1,
         )
         if noisy:
-            y = y + self.sensor_std * rng.normal(state["key"], state["t"], rng.CH_SENSOR, 13,
-                                                 self.dtype)
-        e_pos = self.bank.path_frame_error(y[:, 7:10], ref)
+            y = y + self.sensor_std * rng.normal(state["key"], state["t"], rng.CH_SENSOR,
+                                                 D.SENSOR_DIM, self.dtype)
+        e_pos = self.bank.path_frame_error(y[:, D.SENSOR_POS], ref)
         err = torch.cat(
             (
-                y[:, 0:3] - ref.state[:, S.RATES],
-                (y[:, 3] - self.cfg.airspeed).unsqueeze(-1),
-                y[:, 4:6] - ref.state[:, 6:8],
-                _wrap(y[:, 6] - ref.psi).unsqueeze(-1),
+                y[:, D.SENSOR_RATES] - ref.state[:, S.RATES],
+                (y[:, D.SENSOR_AIRSPEED] - self.cfg.airspeed).unsqueeze(-1),
+                y[:, D.SENSOR_ROLL_PITCH] - ref.state[:, S.ROLL_PITCH],
+                _wrap(y[:, D.SENSOR_PSI] - ref.psi).unsqueeze(-1),
                 e_pos,
-                y[:, 10:13] - ref.f_b,
+                y[:, D.SENSOR_FB] - ref.f_b,
             ),
             dim=-1,
         )

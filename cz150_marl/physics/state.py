@@ -29,6 +29,8 @@ VEL = slice(3, 6)
 EULER = slice(6, 9)
 RATES = slice(9, 12)
 ACT = slice(12, 16)
+ROLL_PITCH = slice(6, 8)
+PSI = 8
 
 STATE_NAMES = (
     "x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r", "dE", "dA", "dR", "dT",

@@ -56,6 +56,7 @@ from cz150_marl.baselines.uic.systems import Plant
 from cz150_marl.disturbances import DisturbanceConfig
 from cz150_marl.linearize import discretize_zoh, linearize
 from cz150_marl.paths import GAMMA_CON, K_CON
+from cz150_marl.physics.state import DELTA_C_NAMES  # noqa: F401  (re-export)
 from cz150_marl.trim import trim
 
 __all__ = [
@@ -86,8 +87,8 @@ Z_WEIGHTS = (
     + (5.0,) * 4
 )
 DIST_NAMES = ("wind_N", "wind_E", "wind_D") + tuple(f"noise_{n}" for n in MEAS_NAMES)
-#: extra disturbance channels when ``build_plant(delta_c_weight > 0)``
-DELTA_C_NAMES = ("dC_X", "dC_Y", "dC_Z", "dC_L", "dC_M", "dC_N")
+#: extra disturbance channels when ``build_plant(delta_c_weight > 0)``: the simulator's
+#: DELTA_C_NAMES (one spelling project-wide), re-exported here
 WIND_WEIGHT = 10.0
 NOISE_SCALE = 3.0
 
