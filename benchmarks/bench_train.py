@@ -24,7 +24,7 @@ slows down.
 Usage:
     python benchmarks/bench_train.py [--iters 2] [--no-sb3] [--json] [hydra overrides ...]
     python benchmarks/bench_train.py train.compile_update=false       # eager update
-    python benchmarks/bench_train.py --iterations 200 [--json] [hydra overrides ...]
+    python benchmarks/bench_train.py --iterations 200 [--json] [--run-dir DIR] [overrides ...]
 """
 
 from __future__ import annotations
@@ -63,8 +63,14 @@ def ours(iters: int, overrides: list[str]) -> dict[str, float]:
             "total_s": total, "frames": run_cfg.train.n_envs * run_cfg.ppo.n_steps}
 
 
-def long_run(iterations: int, overrides: list[str]) -> dict[str, float]:
-    """First vs last decile of per-iteration times over ``iterations`` iterations."""
+def long_run(iterations: int, overrides: list[str], run_dir: str | None = None
+             ) -> dict[str, float]:
+    """First vs last decile of per-iteration times over ``iterations`` iterations.
+
+    ``run_dir``: train there (kept, and resumed when it holds a checkpoint) instead of in a
+    temporary folder, so that a long benchmark run is also a usable training run; on a resumed
+    run only the iterations of this process are compared.
+    """
     import csv
     import gc
     import resource
@@ -111,10 +117,17 @@ def long_run(iterations: int, overrides: list[str]) -> dict[str, float]:
             rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
             probe.append(probe_s())
 
-    with tempfile.TemporaryDirectory() as tmp:
-        Probe(run_cfg, tmp).run()
-        with open(Path(tmp) / "metrics.csv", newline="") as fh:
-            rows = list(csv.DictReader(fh))
+    def train_and_read(folder: str) -> list[dict[str, str]]:
+        Probe(run_cfg, folder).run()
+        with open(Path(folder) / "metrics.csv", newline="") as fh:
+            return list(csv.DictReader(fh))[-len(probe):]  # this process's iterations
+
+    if run_dir:
+        Path(run_dir).mkdir(parents=True, exist_ok=True)
+        rows = train_and_read(run_dir)
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            rows = train_and_read(tmp)
 
     def per_iter(suffix: str) -> np.ndarray:
         return np.array([sum(float(v) for k, v in r.items() if k.endswith(suffix) and v)
@@ -198,10 +211,13 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--iterations", type=int, default=None,
                     help="long-run mode: first vs last decile over this many iterations")
+    ap.add_argument("--run-dir", default=None,
+                    help="long-run mode: train in this folder (kept, resumable) instead of a "
+                         "temporary one")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides for our trainer")
     args = ap.parse_args()
     if args.iterations is not None:
-        res = long_run(args.iterations, args.overrides)
+        res = long_run(args.iterations, args.overrides, args.run_dir)
         if args.json:
             print(json.dumps(res))
             return
