@@ -38,6 +38,17 @@ _AOT_SCRIPT = (
 )
 
 
+#: Fixtures that train a smoke run in a subprocess or linearise the 25 UIC plants: every test
+#: that uses one is marked slow (pytest -m 'not slow' then runs in about a minute).
+_SLOW_FIXTURES = frozenset({"run_dir", "exported", "smoke_run", "plants"})
+
+
+def pytest_itemcollected(item):
+    if _SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+        item.add_marker(pytest.mark.slow)
+
+
+@pytest.hookimpl(trylast=True)  # after -m / -k deselection: build only when test_aot.py runs
 def pytest_collection_modifyitems(config, items):
     aot_items = [it for it in items if "test_aot.py" in it.nodeid]
     if not aot_items:

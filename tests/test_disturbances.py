@@ -156,6 +156,7 @@ def test_gust_autocorrelation_matches_dryden(gust_sample, dryden, lag_s):
         assert rho_u == pytest.approx(math.exp(-210.0 / dryden.length[0]), abs=0.05)
 
 
+@pytest.mark.slow
 def test_integral_correlation_time(gust_sample, dryden):
     """int_0^inf R_u / sigma_u^2 dtau = L_u / V = 12.5 s (and L_v / (2 V) for v). Trapezoid on a
     1 s grid up to 60 s, where the u tail exp(-60 / 12.5) = 0.8 % is left out."""

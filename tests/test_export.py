@@ -57,6 +57,7 @@ def exported(run_dir, tmp_path_factory):
 
 
 # ------------------------------------------------------------------- core install only
+@pytest.mark.slow
 def test_checkpoint_and_policy_file_give_the_same_policy(run_dir):
     a = E.load_run(run_dir)  # policies/aircraft.pt
     b = E.load_run(run_dir, "checkpoints/last.pt")
@@ -139,6 +140,7 @@ def test_missing_deploy_extra_says_which_extra(monkeypatch, run_dir, capsys):
 
 
 # ----------------------------------------------------------------------- deploy parts
+@pytest.mark.slow
 def test_export_parity_and_sidecar(exported, run_dir):
     side = json.loads(exported.with_suffix(".json").read_text())
     par = side["parity"]

@@ -110,6 +110,7 @@ def test_initial_draw_fills_the_amplitude_box_and_none_mode() -> None:
     assert set(MODES) == {"adversarial", "stochastic", "none"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["adversarial", "stochastic"])
 def test_game_core_delta_c_respects_bounds_in_both_modes(mode: str) -> None:
     """Through the game core: Delta_C_0 from the seed, stochastic draws, extreme actions."""

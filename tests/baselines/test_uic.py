@@ -295,6 +295,7 @@ def test_shipped_set_covers_grid(cset: dict) -> None:
     assert np.all(cset["xi"] <= 1.3 * cset["xi_min"] * (1 + 1e-6))
 
 
+@pytest.mark.slow
 @needs_set
 def test_every_tail_closed_loop_is_stable(cset: dict, plants: dict) -> None:
     for m in range(len(cset["kappa"])):
@@ -450,6 +451,7 @@ def _fly(config, condition: str, seeds: torch.Tensor, patterns: torch.Tensor | N
     return res, float(np.mean(clipped))
 
 
+@pytest.mark.slow
 @needs_set
 def test_nominal_flights_follow_all_20_patterns() -> None:
     """No wind, turbulence, noise, delay, uncertainty or initial offset: MPE < 1 m everywhere."""
@@ -464,6 +466,7 @@ def test_nominal_flights_follow_all_20_patterns() -> None:
     assert clip < 0.01
 
 
+@pytest.mark.slow
 @needs_set
 def test_disturbed_stochastic_flights_complete() -> None:
     """Full disturbances (wind, Dryden, noise, delay, initial offset) and stochastic Delta_C

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.envs.core import GameCore
 
+pytestmark = pytest.mark.slow  # compiles (about 1.5 min each, cold): pytest -m 'not slow' skips
+
 
 def test_compiled_step_matches_eager() -> None:
+    """The training graph (clipped actions). The UIC's unclipped step (``clip_action=False``)
+    is a second graph of the same code with one branch constant flipped; compiling it here too
+    would double the test's ~90 s cold compile, so it is checked eagerly elsewhere."""
     cfg = EnvConfig(uncertainty="adversarial")
     eager, compiled = GameCore(cfg), GameCore(cfg, compile=True)
     n = 3
@@ -16,12 +22,11 @@ def test_compiled_step_matches_eager() -> None:
     s_e = eager.initial_state(seeds, episodes)
     s_c = compiled.initial_state(seeds, episodes)
     g = torch.Generator().manual_seed(0)
-    for k in range(4):
-        clip = k % 2 == 0  # the UIC's unclipped step (clip_action=False) is a second graph
-        a = (torch.rand(n, 4, generator=g) * 2 - 1) * (1.0 if clip else 2.0)
+    for _ in range(4):
+        a = (torch.rand(n, 4, generator=g) * 2 - 1) * 1.5  # beyond [-1, 1]: the clip acts
         b = torch.rand(n, 6, generator=g) * 2 - 1
-        s_e, out_e = eager.step(s_e, a, b, clip)
-        s_c, out_c = compiled.step(s_c, a, b, clip)
+        s_e, out_e = eager.step(s_e, a, b)
+        s_c, out_c = compiled.step(s_c, a, b)
         for key in ("aircraft", "adversary", "reward", "path_error", "delta_c", "cmd"):
             torch.testing.assert_close(out_c[key], out_e[key], rtol=1e-4, atol=1e-5)
         torch.testing.assert_close(s_c["x"], s_e["x"], rtol=1e-4, atol=1e-4)

@@ -95,6 +95,7 @@ def replay_pettingzoo(pz, i, table, native_episodes, max_episodes=2):
     return compared
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["adversarial", "stochastic", "none"])
 def test_episodes_with_auto_reset_match(mode):
     """Default disturbances, every pattern, random actions: short terminated episodes."""
@@ -109,6 +110,7 @@ def test_episodes_with_auto_reset_match(mode):
         assert replay_pettingzoo(pz, i, table, episodes[i]) > 0
 
 
+@pytest.mark.slow
 def test_whole_truncated_episode_and_next_start_match():
     """A flight that lasts the whole pattern (truncation), then the auto-reset episode."""
     options = dict(uncertainty="stochastic", kappas=(0.02,), gammas=(0.0,),

@@ -20,6 +20,7 @@ def _core(**changes) -> GameCore:
     return GameCore(EnvConfig.quiet(dtype="float64", **changes))
 
 
+@pytest.mark.slow
 def test_layouts_and_sizes() -> None:
     assert aircraft_obs_names("paper") == AIRCRAFT_OBS_NAMES and len(AIRCRAFT_OBS_NAMES) == 27
     names = aircraft_obs_names("ground_velocity")

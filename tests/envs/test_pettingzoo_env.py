@@ -60,6 +60,7 @@ def assert_same(a, b):
 
 
 # ------------------------------------------------------------------------ API
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", MODES)
 def test_parallel_api(mode):
     parallel_api_test(parallel_env(uncertainty=mode), num_cycles=300)
@@ -301,6 +302,7 @@ def test_render_rgb_array():
         assert parallel_env(**SHORT).render() is None
 
 
+@pytest.mark.slow
 def test_matplotlib_is_imported_only_when_rendering():
     code = (
         "import sys, numpy as np, cz150_marl\n"

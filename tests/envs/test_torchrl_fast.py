@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 from tensordict import TensorDict
 
@@ -21,6 +22,7 @@ def test_new_tensordict_equals_the_public_constructor() -> None:
         assert torch.equal(fast[k], public[k])
 
 
+@pytest.mark.slow
 def test_fast_step_and_maybe_reset_equals_torchrl_generic_path() -> None:
     """The env's one-pass step-and-reset gives what EnvBase's generic partial reset gives."""
     from torchrl.envs import EnvBase

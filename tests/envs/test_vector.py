@@ -27,6 +27,7 @@ def _actions(steps, seed=0):
     return np.random.default_rng(seed).uniform(-1, 1, (steps, N, 4)).astype(np.float32)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["adversarial", "stochastic"])
 def test_gymnasium_vector_env_equals_sync_vector_env(mode):
     adv = (_adv_batch, _adv_row) if mode == "adversarial" else (None, None)
@@ -53,6 +54,7 @@ def test_gymnasium_vector_env_equals_sync_vector_env(mode):
     assert done_seen >= 2  # the autoreset path ran
 
 
+@pytest.mark.slow
 def test_gymnasium_vector_env_with_library_wrappers():
     envs = gym.wrappers.vector.RecordEpisodeStatistics(
         AircraftVectorEnv(N, uncertainty="stochastic", **TIGHT))
@@ -80,6 +82,7 @@ def test_vector_env_rejects_bad_actions():
         AircraftVectorEnv(0)
 
 
+@pytest.mark.slow
 def test_sb3_vec_env_equals_dummy_vec_env_and_passes_checks():
     from stable_baselines3.common.env_checker import check_env
     from stable_baselines3.common.vec_env import DummyVecEnv, VecCheckNan

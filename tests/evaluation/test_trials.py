@@ -36,6 +36,7 @@ class ConstantPolicy:
         return self.value.expand(obs.shape[0], 4)
 
 
+@pytest.mark.slow
 def test_common_random_numbers_two_controllers():
     core = make_core(EnvConfig(), "stochastic")
     seeds = trial_seeds(6, 500)
@@ -61,6 +62,7 @@ def test_turbulence_noise_and_stochastic_delta_c_are_common():
     assert not torch.allclose(s1["x"], s2["x"])
 
 
+@pytest.mark.slow
 def test_trial_results_do_not_depend_on_slots():
     core = make_core(EnvConfig(), "stochastic")
     seeds = trial_seeds(7, 123)
@@ -76,6 +78,7 @@ def test_trial_results_do_not_depend_on_slots():
     np.testing.assert_array_equal(exogenous(core, st)["pattern"], full["pattern"])
 
 
+@pytest.mark.slow
 def test_cycle_patterns_and_truncation_lengths():
     from cz150_marl.evaluation.trials import trial_patterns
 
@@ -148,6 +151,7 @@ def test_example_episode_records_histories():
     assert np.all(rec.delta_c <= rec.dc_max + 1e-6) and np.all(rec.delta_c >= rec.dc_min - 1e-6)
 
 
+@pytest.mark.slow
 def test_uic_baseline_if_available():
     pytest.importorskip("cz150_marl.baselines.uic")
     core = make_core(EnvConfig(), "stochastic")
@@ -186,6 +190,7 @@ def test_adversary_found_in_search_folders_and_inputs(tmp_path, smoke_run):
     assert info.source == "inputs" and Path(info.run_dir) == d.resolve()
 
 
+@pytest.mark.slow
 def test_example_falls_back_without_adversary(tmp_path):
     from cz150_marl.evaluation.pipeline import evaluate
 

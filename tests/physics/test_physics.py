@@ -269,6 +269,7 @@ def test_actuator_lags_use_channel_time_constants():
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_rk4_global_error_is_fourth_order():
     """Halving dt divides the global error by ~2^4 = 16 (classical RK4)."""
     tr = trim(0.012, 0.11)

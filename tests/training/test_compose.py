@@ -124,6 +124,7 @@ def test_register_configs_is_idempotent(compose_conf):
     assert run_config(compose_conf) == RunConfig()
 
 
+@pytest.mark.slow
 def test_import_cz150_marl_does_not_import_hydra():
     code = ("import sys, cz150_marl, cz150_marl.training.config, cz150_marl.evaluation.config, "
             "cz150_marl.config_store; print('hydra' in sys.modules or 'omegaconf' in sys.modules)")

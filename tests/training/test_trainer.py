@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from cz150_marl.training.config import LoggingConfig, PPOConfig, RunConfig, TrainConfig
@@ -33,6 +34,7 @@ def params(module: torch.nn.Module) -> list[torch.Tensor]:
     return [p.detach().clone() for p in module.parameters()]
 
 
+@pytest.mark.slow
 def test_update_touches_only_its_group(tmp_path) -> None:
     tr = Trainer(tiny_config(), tmp_path)
     batch = collect(tr)
@@ -51,6 +53,7 @@ def test_update_touches_only_its_group(tmp_path) -> None:
     assert all(torch.equal(a, b) for a, b in zip(frozen, after, strict=True))
 
 
+@pytest.mark.slow
 def test_gae_writes_only_its_group(tmp_path) -> None:
     tr = Trainer(tiny_config(), tmp_path)
     batch = collect(tr)
@@ -68,6 +71,7 @@ def test_gae_writes_only_its_group(tmp_path) -> None:
                        -batch.get(("next", "aircraft", "reward")))
 
 
+@pytest.mark.slow
 def test_same_seed_same_metrics(tmp_path) -> None:
     rows = []
     for i in range(2):
@@ -92,7 +96,6 @@ def test_checkpoint_round_trip(tmp_path) -> None:
 
 
 def test_corrupt_checkpoint_is_named(tmp_path) -> None:
-    import pytest
 
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")
@@ -101,19 +104,24 @@ def test_corrupt_checkpoint_is_named(tmp_path) -> None:
         tr.load_checkpoint(bad)
 
 
-def test_progress_without_a_terminal_prints_plain_lines(tmp_path, capsys) -> None:
-    """Under pytest (no tty) tqdm disables itself; the trainer prints a plain line instead."""
+@pytest.mark.slow
+def test_progress_without_a_terminal_logs_plain_lines(tmp_path, capsys, caplog) -> None:
+    """Under pytest (no tty) tqdm disables itself; the trainer logs a plain line instead
+    (logger ``cz150_marl.training.rarl``, level INFO; ``train.py``'s Hydra logging shows it)."""
     import dataclasses
+    import logging
 
     cfg = tiny_config()
     cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, n_iter=2),
                               logging=dataclasses.replace(cfg.logging, progress=True))
-    Trainer(cfg, tmp_path).run()
-    out = capsys.readouterr()
-    assert "rarl 1/2" in out.out and "rarl 2/2" in out.out and "path_err" in out.out
-    assert "\r" not in out.err
+    with caplog.at_level(logging.INFO, logger="cz150_marl.training.rarl"):
+        Trainer(cfg, tmp_path).run()
+    text = caplog.text
+    assert "rarl 1/2" in text and "rarl 2/2" in text and "path_err" in text
+    assert "\r" not in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_learning_curve_point_and_metrics_columns(tmp_path) -> None:
     """Every eval_every iterations (and at the end) the metrics row carries eval/*; other
     rows carry NaN there, so metrics.csv keeps one header."""
@@ -144,7 +152,6 @@ def test_learning_curve_point_and_metrics_columns(tmp_path) -> None:
 
 
 def test_eval_config_validation() -> None:
-    import pytest
 
     with pytest.raises(ValueError, match="train.eval_every"):
         RunConfig(train=TrainConfig(eval_every=-1))
@@ -161,10 +168,10 @@ def _lr_config(schedule: str, compile_update: bool) -> RunConfig:
         ppo=dataclasses.replace(cfg.ppo, lr=1e-3, lr_schedule=schedule))
 
 
+@pytest.mark.slow  # compiles
 def test_linear_lr_schedule_anneals_and_compiled_equals_eager(tmp_path) -> None:
     """ppo.lr_schedule=linear: lr * (1 - i / n_iter) at iteration i, logged, the compiled
     update following it without recompiling per value (same weights as the eager update)."""
-    import pytest
 
     runs = {}
     for compiled in (False, True):
@@ -186,13 +193,12 @@ def test_linear_lr_schedule_anneals_and_compiled_equals_eager(tmp_path) -> None:
         _lr_config("cosine", False)
 
 
+@pytest.mark.slow
 def test_select_best_delivers_the_best_scoring_iterate(tmp_path) -> None:
     """train.select_best: checkpoints/best.pt holds the iterate with the lowest learning-curve
     score, the run's policies/aircraft.pt is that iterate, the metrics log the score."""
     import csv
     import dataclasses
-
-    import pytest
 
     from cz150_marl.evaluation.policies import load_group_policy
     from cz150_marl.training.rarl import selection_score

@@ -56,6 +56,7 @@ def _assert_same_steps(eager, compiled, params_e, params_c, n: int) -> None:
             torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow  # compiles
 def test_compiled_update_step_matches_eager() -> None:
     loss_e, optim_e, params_e = _setup(0)
     loss_c, optim_c, params_c = _setup(0)
@@ -83,6 +84,7 @@ def test_init_adam_state_matches_adams_lazy_init() -> None:
         assert sa["exp_avg"].shape == sb["exp_avg"].shape
 
 
+@pytest.mark.slow  # compiles
 def test_compiled_split_clip_matches_eager_split_clip() -> None:
     """ppo.separate_grad_clip: actor and critic clipped to the norm each, both paths agree."""
     loss_e, optim_e, params_e = _setup(0)
