@@ -124,6 +124,7 @@ def long_run(iterations: int, overrides: list[str], run_dir: str | None = None
 
     if run_dir:
         Path(run_dir).mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(cfg, Path(run_dir) / "config.yaml", resolve=True)  # as train.py does
         rows = train_and_read(run_dir)
     else:
         with tempfile.TemporaryDirectory() as tmp:

@@ -17,7 +17,7 @@ from cz150_marl.paths import GAMMA_REF, K_REF
 from cz150_marl.uncertainty import MODES
 
 __all__ = ["RewardConfig", "TerminationConfig", "InitialOffsetConfig", "EnvConfig",
-           "env_config_from_dict"]
+           "OBSERVATION_FIELDS", "env_config_from_dict"]
 
 
 @dataclass(frozen=True)
@@ -199,6 +199,17 @@ class EnvConfig:
     def replace(self, **changes: Any) -> EnvConfig:
         return dataclasses.replace(self, **changes)
 
+    def with_observation_of(self, other: EnvConfig) -> EnvConfig:
+        """The world of this config (dynamics, disturbances, uncertainty, paths, reward)
+        observed as under ``other``: its :data:`OBSERVATION_FIELDS`. The evaluation flies
+        each trained policy with the observation it was trained on.
+        """
+        return self.replace(**{f: getattr(other, f) for f in OBSERVATION_FIELDS})
+
+    def observation_key(self) -> tuple[Any, ...]:
+        """The values of :data:`OBSERVATION_FIELDS` (equal keys: equal aircraft observations)."""
+        return tuple(getattr(self, f) for f in OBSERVATION_FIELDS)
+
     @classmethod
     def quiet(cls, **changes: Any) -> EnvConfig:
         """No disturbances, no uncertainty, no initial offset (for checks and tests)."""
@@ -206,6 +217,13 @@ class EnvConfig:
                     initial_offset=InitialOffsetConfig.zero())
         base.update(changes)
         return cls(**base)
+
+
+#: EnvConfig fields that shape only the aircraft's observation (the on-board processing of the
+#: sensors), not the world: the same trial under two settings of these flies the same physics
+#: with the same random numbers.
+OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
+                      "integral_channels", "integral_tau", "integral_scale", "obs_squash")
 
 
 _NESTED = {

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from cz150_marl.envs.config import OBSERVATION_FIELDS, EnvConfig
 from cz150_marl.envs.core import GameCore
 from cz150_marl.evaluation.adversary import AdversaryInfo, resolve_adversary
 from cz150_marl.evaluation.config import EvalConfig
@@ -45,6 +46,7 @@ from cz150_marl.evaluation.tables import (
     write_trials,
 )
 from cz150_marl.evaluation.trials import (
+    AdversaryView,
     make_core,
     record_episode,
     run_trials,
@@ -62,8 +64,41 @@ TRIAL_COLUMNS = ("controller", "method", "group", "kind", "n_iter", "run_seed", 
 
 
 def _env_diff(a: Any, b: Any) -> list[str]:
+    """World settings (not the observation, which each policy keeps) where a and b differ."""
     da, db = dataclasses.asdict(a), dataclasses.asdict(b)
-    return sorted(k for k in da if k != "uncertainty" and da[k] != db.get(k))
+    skip = {"uncertainty", "kappa_weights", *OBSERVATION_FIELDS}
+    return sorted(k for k in da if k not in skip and da[k] != db.get(k))
+
+
+def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
+    """The evaluation env observed as controller c was trained to observe it."""
+    trained = c.info.get("env") if c.kind == "rl" else None
+    return cfg.env.with_observation_of(trained) if trained is not None else cfg.env
+
+
+class _Cores:
+    """The cores of one condition: the evaluation env's, plus one per other observation layout
+    among the controllers (same world and trials, common random numbers); the adversary plays
+    in each through an :class:`AdversaryView` of the evaluation env.
+    """
+
+    def __init__(self, cfg: EvalConfig, condition: str, device: torch.device, compile: bool):
+        self.cfg, self.condition, self.device, self.compile = cfg, condition, device, compile
+        self.base = make_core(cfg.env, condition, cfg.aircraft, device, compile)
+        self._cores = {cfg.env.observation_key(): self.base}
+
+    def for_controller(self, c: Controller) -> GameCore:
+        env = _observed_env(self.cfg, c)
+        key = env.observation_key()
+        if key not in self._cores:
+            self._cores[key] = make_core(env, self.condition, self.cfg.aircraft, self.device,
+                                         self.compile)
+        return self._cores[key]
+
+    def adversary_for(self, core: GameCore, policy: Any) -> Any:
+        if policy is None or core is self.base:
+            return policy
+        return AdversaryView(policy, self.base)
 
 
 def collect_controllers(cfg: EvalConfig, device: torch.device
@@ -82,14 +117,14 @@ def collect_controllers(cfg: EvalConfig, device: torch.device
         diff = _env_diff(c.info["env"], cfg.env)
         if diff:
             notes.append(f"{r}: trained with env settings {diff} differing from the "
-                         "evaluation env")
+                         "evaluation env (it flies the evaluation's world, observed as trained)")
         controllers.append(c)
     controllers += [baseline_controller(b) for b in cfg.baselines]
     if not controllers:
         raise ValueError("no controllers to evaluate (only adversary runs among the inputs)")
     unique_names(controllers)
     for c in controllers:  # fail before any trial runs if a controller cannot be built
-        c.factory(1, cfg.env, cfg.aircraft, device)
+        c.factory(1, _observed_env(cfg, c), cfg.aircraft, device)
     return controllers, runs, notes
 
 
@@ -153,19 +188,25 @@ def evaluate(cfg: EvalConfig, out_dir: str | Path) -> dict[str, Any]:
     try:
         for cond in cfg.conditions:
             t0 = time.perf_counter()
-            core = make_core(cfg.env, cond, cfg.aircraft, device, cfg.compile)
-            patterns = trial_patterns(core, n, cfg.patterns)
+            cores = _Cores(cfg, cond, device, cfg.compile)
+            patterns = trial_patterns(cores.base, n, cfg.patterns)
             b = min(cfg.batch_size, n)
-            policies = [c.factory(b, core.cfg, cfg.aircraft, device) for c in controllers]
-            _warm_up(core, b, {GameCore.clips_action(p) for p in policies})
+            flown = [cores.for_controller(c) for c in controllers]
+            policies = [c.factory(b, core.cfg, cfg.aircraft, device)
+                        for c, core in zip(controllers, flown, strict=True)]
+            for core in {id(k): k for k in flown}.values():
+                _warm_up(core, b, {GameCore.clips_action(p)
+                                   for p, k in zip(policies, flown, strict=True) if k is core})
             build_s = time.perf_counter() - t0
             adv_policy = adversary.policy if (adversary and cond == "adversarial") else None
-            for c, policy in zip(controllers, policies, strict=True):
+            for c, policy, core in zip(controllers, policies, flown, strict=True):
                 if bar is not None:
                     bar.set_postfix_str(f"{c.name} | {cond}")
                 t1 = time.perf_counter()
-                res = run_trials(core, policy, seeds, adversary=adv_policy, patterns=patterns,
-                                 batch_size=b, on_done=bar.update if bar is not None else None)
+                res = run_trials(core, policy, seeds,
+                                 adversary=cores.adversary_for(core, adv_policy),
+                                 patterns=patterns, batch_size=b,
+                                 on_done=bar.update if bar is not None else None)
                 dt = time.perf_counter() - t1
                 timing.append({"controller": c.name, "condition": cond, "trials": n,
                                "seconds": dt, "build_and_compile_s": build_s,
@@ -251,13 +292,15 @@ def _example(cfg: EvalConfig, controllers: list[Controller], rows: list[dict[str
 
     ex = cfg.example
     chosen = _pick_example(cfg, controllers, rows, condition)
-    core = make_core(cfg.env, condition, cfg.aircraft, device, compile=False)
+    cores = _Cores(cfg, condition, device, compile=False)
     seed = cfg.base_seed + ex.trial
     adv = adversary.policy if condition == "adversarial" and adversary else None
     records = {}
     for c in chosen:
+        core = cores.for_controller(c)
         records[c.name] = record_episode(core, c.factory(1, core.cfg, cfg.aircraft, device),
-                                         seed, tuple(ex.pattern), adversary=adv)
+                                         seed, tuple(ex.pattern),
+                                         adversary=cores.adversary_for(core, adv))
     arrays = {}
     for name, rec in records.items():
         for f in dataclasses.fields(rec):

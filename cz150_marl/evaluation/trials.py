@@ -29,12 +29,13 @@ import numpy as np
 import torch
 
 from cz150_marl.aircraft import AircraftParams
+from cz150_marl.envs.channels import TRACKING_NAMES
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.envs.core import GameCore
-from cz150_marl.envs.policy import reset_policy
+from cz150_marl.envs.policy import call_policy, reset_policy
 from cz150_marl.evaluation.metrics import METRIC_COLUMNS, TrialAccumulator
 
-__all__ = ["CONDITIONS", "make_core", "trial_seeds", "trial_patterns", "exogenous",
+__all__ = ["CONDITIONS", "make_core", "AdversaryView", "trial_seeds", "trial_patterns", "exogenous",
            "run_trials", "record_episode", "EpisodeRecord", "Controller", "torch_controller",
            "fly_episodes"]
 
@@ -54,6 +55,31 @@ def make_core(env: EnvConfig, condition: str, aircraft: AircraftParams | None = 
         raise ValueError(f"unknown condition {condition!r} (known: {CONDITIONS})")
     return GameCore(env.replace(uncertainty=condition, kappa_weights=()), aircraft,
                     device=device, compile=compile)
+
+
+class AdversaryView:
+    """An adversary policy that observes the tracking errors as under ``view``'s observation
+    options (tracking scale, squash), whatever those of the core it plays in.
+
+    The adversary's observation is the aircraft's scaled tracking error plus Delta_C, so it
+    depends on the aircraft's observation options. An evaluation flies each trained policy in
+    a core with its own options (:meth:`EnvConfig.with_observation_of`); wrapped in this view,
+    the one evaluation adversary sees, and does, the same against every controller. In a core
+    with ``view``'s options its actions equal the unwrapped policy's, bit for bit.
+    """
+
+    uses_context = True
+
+    def __init__(self, policy: Callable[..., torch.Tensor], view: GameCore) -> None:
+        self.policy, self.view = policy, view
+
+    def __call__(self, obs: torch.Tensor, context: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        e = self.view.squash(context["tracking_error"] / self.view.track_scale)
+        own = torch.cat((e, obs[:, len(TRACKING_NAMES):]), dim=-1)  # + normalised Delta_C
+        return call_policy(self.policy, torch.nan_to_num(own, 0.0).clamp(-1.0, 1.0), context)
+
+    def reset(self, mask: torch.Tensor) -> None:
+        reset_policy(self.policy, mask)
 
 
 def trial_seeds(n_trials: int, base_seed: int) -> torch.Tensor:
