@@ -300,6 +300,8 @@ class AotStep:
         if not self.enabled:
             return
         self._load()
+        if not self.enabled:  # a damaged package: eager, and no rebuild over it (warned)
+            return
         if not all(self._pkg.values()):
             if background:
                 _spawn_build(core, self.batch)
@@ -321,7 +323,8 @@ class AotStep:
             try:
                 self._pkg[kind] = _Package(path)
             except Exception as exc:  # a damaged or foreign file: eager from now on, say so
-                log.warning("could not load %s (%s); using the eager core", path, exc)
+                log.warning("could not load %s (%s); using the eager core (delete the file "
+                            "to have it rebuilt)", path, exc)
                 self.enabled = False
                 self._pkg = dict.fromkeys(KINDS)
                 return

@@ -86,6 +86,8 @@ def test_a_damaged_package_falls_back_to_eager(tmp_path, monkeypatch):
     state, _ = core.fresh(torch.zeros(1, dtype=torch.long), torch.zeros(1, dtype=torch.long))
     step(state, torch.zeros(1, 4), torch.zeros(1, 6))
     assert not step.compiled
+    # no background rebuild over the damaged file (it would outlive the test, and the suite)
+    assert not path.with_suffix(".lock").exists() and not path.with_suffix(".spec").exists()
 
 
 def test_lock_of_a_dead_process_is_cleared(tmp_path):
