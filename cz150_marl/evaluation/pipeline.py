@@ -64,9 +64,11 @@ TRIAL_COLUMNS = ("controller", "method", "group", "kind", "n_iter", "run_seed", 
 
 
 def _env_diff(a: Any, b: Any) -> list[str]:
-    """World settings (not the observation, which each policy keeps) where a and b differ."""
+    """World settings where a and b differ: not the observation (each policy keeps its own),
+    not the reward (no evaluation metric uses it), not the training reset distribution.
+    """
     da, db = dataclasses.asdict(a), dataclasses.asdict(b)
-    skip = {"uncertainty", "kappa_weights", *OBSERVATION_FIELDS}
+    skip = {"uncertainty", "kappa_weights", "reward", *OBSERVATION_FIELDS}
     return sorted(k for k in da if k not in skip and da[k] != db.get(k))
 
 

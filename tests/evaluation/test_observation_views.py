@@ -89,7 +89,9 @@ def test_evaluate_a_run_with_its_own_observation(tmp_path) -> None:
     from cz150_marl.training.rarl import Trainer
 
     run = tmp_path / "run"
-    cfg = RunConfig(env=EnvConfig(**RECIPE),
+    from cz150_marl.envs.config import RewardConfig
+
+    cfg = RunConfig(env=EnvConfig(reward=RewardConfig(termination_penalty=50.0), **RECIPE),
                     train=TrainConfig(n_iter=1, n_envs=4, compile_env=False,
                                       compile_update=False, compile_policy=False, eval_every=0),
                     ppo=PPOConfig(n_steps=16, minibatch_size=16, n_epochs=1),
@@ -109,3 +111,5 @@ def test_evaluate_a_run_with_its_own_observation(tmp_path) -> None:
     assert {(r["kind"], r["condition"]) for r in rows} == {
         (k, c) for k in ("rl", "zero") for c in ("stochastic", "adversarial")}
     assert len(record["example"]["controllers"]) >= 1
+    # the observation and the reward are not the world: no "other env settings" warning
+    assert not [w for w in record["warnings"] if "env settings" in w]
