@@ -4,7 +4,7 @@ condition, through :func:`cz150_marl.evaluation.trials.run_trials` (what ``evalu
 Prints the build + compile time (once per condition and batch size, not counted), the wall
 time of the trials, the env-steps simulated, env-steps/s, and the time projected for N trials
 that all fly their full nominal length (a controller that never fails; a weak controller's
-trials end early and run faster). Target (issue 6): 1000 trials within 60 s on 2 cores.
+trials end early and run faster). Target: 1000 trials within 60 s on 2 cores.
 
 Usage: python benchmarks/bench_eval.py [--run RUN_DIR | --controller zero|uic] [--trials 1000]
        [--batch 500 ...] [--condition stochastic] [--no-compile] [--threads 1] [--full-length]
