@@ -4,7 +4,8 @@ The exported model (``python -m cz150_marl.export <run_dir>``) is evaluated by O
 alone; the simulator (:class:`cz150_marl.envs.core.GameCore`, the run's config) closes the loop:
 each step it builds the physical observation the flight computer would build, ONNX Runtime
 returns ``delta_cmd_offset`` (= delta_cmd - delta_cmd_ref, rad / rev/s), and the simulator
-applies it. MPE and MaxPE (docs/evaluation.md) of the trial are printed; with ``--compare-torch`` the
+applies it. MPE and MaxPE of the trial (docs/evaluation.md) are printed; with
+``--compare-torch`` the
 trained PyTorch policy flies the same trial (same trial seed: pattern, wind, turbulence, sensor
 noise, delay) and both rows are printed with their difference.
 
