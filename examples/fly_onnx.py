@@ -5,9 +5,8 @@ alone; the simulator (:class:`cz150_marl.envs.core.GameCore`, the run's config) 
 each step it builds the physical observation the flight computer would build, ONNX Runtime
 returns ``delta_cmd_offset`` (= delta_cmd - delta_cmd_ref, rad / rev/s), and the simulator
 applies it. MPE and MaxPE of the trial (docs/evaluation.md) are printed; with
-``--compare-torch`` the
-trained PyTorch policy flies the same trial (same trial seed: pattern, wind, turbulence, sensor
-noise, delay) and both rows are printed with their difference.
+``--compare-torch`` the trained PyTorch policy flies the same trial (same trial seed: pattern,
+wind, turbulence, sensor noise, delay) and both rows are printed with their difference.
 
 Examples:
     python examples/fly_onnx.py outputs/run/export/policy.onnx
