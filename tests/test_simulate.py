@@ -33,6 +33,7 @@ def test_trim_is_held(level) -> None:
     np.testing.assert_allclose(xs[-1, 3:], xs[0, 3:], atol=1e-6)
 
 
+@pytest.mark.slow
 def test_wind_drifts_the_aircraft(level) -> None:
     cmd = np.tile(level.delta_cmd, (125, 1))
     calm = cz.simulate(level.state, cmd)
@@ -44,6 +45,7 @@ def test_wind_drifts_the_aircraft(level) -> None:
     assert windy[-1, 4] > calm[-1, 4] or abs(windy[-1, 8] - calm[-1, 8]) > 1e-3
 
 
+@pytest.mark.slow
 def test_commands_are_clipped_to_the_limits(level) -> None:
     lo, hi = (t.numpy() for t in command_limits(cz.AircraftParams(), torch.float64))
     big = np.tile(hi + 10.0, (200, 1))

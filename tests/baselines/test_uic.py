@@ -343,6 +343,7 @@ def _longitudinal(plant: Plant) -> Plant:
                  C2=plant.C2[np.ix_(ys, st)], D21=plant.D21[np.ix_(ys, ds)], Lam=lam)
 
 
+@pytest.mark.slow
 def test_reduced_aircraft_synthesis_from_scratch() -> None:
     plant = _longitudinal(build_plant(0.0, 0.11)[0])
     ctrl = synthesize(plant, N=2, relax=1.3, check=False)

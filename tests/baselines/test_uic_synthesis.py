@@ -263,6 +263,7 @@ def test_certified_level_rejects_bad_lyapunov_matrices(
     assert level == float("inf") and not det["ok"]
 
 
+@pytest.mark.slow
 def test_controller_beats_open_loop_on_stable_plant(stable_plant: Plant) -> None:
     p = stable_plant
     assert np.max(np.abs(np.linalg.eigvals(p.A))) < 1.0
@@ -284,6 +285,7 @@ def test_verify_reports_instead_of_raising(unstable_plant: Plant) -> None:
     assert not v["ok_level"]  # analysis infeasible for an unstable loop: reported, not raised
 
 
+@pytest.mark.slow
 def test_full_lmi_and_reduced_lmi_both_work(singular_plant: Plant) -> None:
     full = synthesize(singular_plant, N=1, reduce_lmi=False)
     reduced = synthesize(singular_plant, N=1)

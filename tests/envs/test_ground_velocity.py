@@ -34,6 +34,7 @@ def test_layouts_and_sizes() -> None:
         DisturbanceConfig(gps_velocity_std=(0.1, -1.0, 0.2))
 
 
+@pytest.mark.slow
 def test_paper_channels_unchanged_by_the_extension() -> None:
     seeds, ep = torch.arange(6), torch.zeros(6, dtype=torch.long)
     full = GameCore(EnvConfig(uncertainty="stochastic", observation="ground_velocity"))

@@ -21,6 +21,7 @@ def _run(core: GameCore, n: int = 6, steps: int = 60):
     return out
 
 
+@pytest.mark.slow
 def test_softsign_keeps_large_errors_visible_and_leaves_the_rest() -> None:
     clip = GameCore(EnvConfig(uncertainty="stochastic", integral_channels=CH))
     soft = GameCore(EnvConfig(uncertainty="stochastic", integral_channels=CH,

@@ -234,6 +234,7 @@ def test_departure_terminates_with_finite_observations():
 
 
 # --------------------------------------------------------------------- physics
+@pytest.mark.slow
 def test_quiet_trim_flight_stays_on_the_first_straight():
     """Zero action = reference (trim) inputs, no disturbances: the trim is exact on S1."""
     env = parallel_env(**QUIET)
@@ -248,6 +249,7 @@ def test_quiet_trim_flight_stays_on_the_first_straight():
     assert max(errors) < 0.1
 
 
+@pytest.mark.slow
 def test_open_loop_flight_in_wind_and_turbulence_fails():
     """The same open-loop flight with the default disturbances ends far off the path."""
     env = parallel_env(uncertainty="none")

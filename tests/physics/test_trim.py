@@ -266,6 +266,7 @@ def test_trim_error_is_a_value_error():
         (0.0, 0.8),  # 46 deg climb: needs more thrust than the motor gives
     ],
 )
+@pytest.mark.slow
 def test_unreachable_trims_raise(kappa, gamma):
     with pytest.raises(TrimError):
         trim(kappa, gamma)

@@ -81,6 +81,7 @@ def test_composed_groups_equal_the_stored_nodes(compose_conf):
                             "train.compile_update", "train.compile_policy", "train.eval_trials",
                             "ppo.n_steps", "ppo.n_epochs"}),
 ])
+@pytest.mark.slow
 def test_presets_change_only_their_keys(compose_conf, overrides, keys):
     assert changed(run_config(compose_conf, *overrides), RunConfig()) == keys
 
