@@ -370,6 +370,10 @@ class GameCore:
             return z / (1.0 + z.abs())
         return z.clamp(-1.0, 1.0)
 
+    def scaled_errors(self, err: torch.Tensor) -> torch.Tensor:
+        """The tracking-error block of both agents' observations: ``squash(err / scale)``."""
+        return self.squash(err / self.track_scale)
+
     def margin(self, cmd: torch.Tensor, cmd_ref: torch.Tensor) -> torch.Tensor:
         """Control margin m (B, 4) in [0, 1]: 1 at cmd = cmd_ref, 0 at a limit (paper III-C)."""
         up = ((self.cmd_max - cmd) / (self.cmd_max - cmd_ref)).clamp(min=0.0)
@@ -390,7 +394,7 @@ class GameCore:
             error enters the next observation).
         """
         err, _, ref = self._errors(state, noisy=True)
-        e = self.squash(err / self.track_scale)
+        e = self.scaled_errors(err)
         cmd_prev = state["cmd_prev"]
         margin = self.margin(cmd_prev, ref.delta_cmd)
         parts = [

@@ -74,7 +74,7 @@ class AdversaryView:
         self.policy, self.view = policy, view
 
     def __call__(self, obs: torch.Tensor, context: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        e = self.view.squash(context["tracking_error"] / self.view.track_scale)
+        e = self.view.scaled_errors(context["tracking_error"])
         own = torch.cat((e, obs[:, len(TRACKING_NAMES):]), dim=-1)  # + normalised Delta_C
         return call_policy(self.policy, torch.nan_to_num(own, 0.0).clamp(-1.0, 1.0), context)
 
