@@ -13,7 +13,8 @@ from the same number of samples, and both final deterministic policies then fly 
 The shared configuration is one SB3 can express exactly: the paper's Table III (8 envs x 2048
 steps, minibatch 64, 10 epochs, lr 3e-4, clip 0.2, GAE 0.95, value coefficient 0.5, one global
 gradient norm 0.5, separate 64-64 tanh actor and critic, orthogonal init) with the recipe's
-discount 0.995, initial log-std -1 and the GPS ground-velocity observation. Agreement within
+discount 0.995, initial log-std 0 (both libraries' default) and the GPS ground-velocity
+observation. Agreement within
 seed-to-seed spread says the trainer is PPO as SB3 implements it.
 
 Usage:
@@ -35,7 +36,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 from learning_check import summarise  # noqa: E402
 
-SHARED = {"gamma": 0.995, "log_std_init": -1.0, "observation": "ground_velocity"}
+SHARED = {"gamma": 0.995, "log_std_init": 0.0, "observation": "ground_velocity"}
 
 
 def ours(run_dir: Path, iters: int, n_envs: int, n_steps: int, seed: int) -> float:

@@ -10,6 +10,7 @@ code only ever sees these dataclasses. Every invalid value fails at start-up wit
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -106,6 +107,11 @@ class TrainConfig:
             learning-curve
             trials are then validation trials, disjoint from evaluation's seeds. False: the
             last iterate is the run's policy.
+        disturbance_scale: multiplies the steady-wind speed range and the Dryden intensity
+            w20 of the training envs only (1.0: they fly ``env.disturbances``). The validation
+            trials of the learning curve and every evaluation fly ``env.disturbances``, so a
+            scale above 1 trains for a margin beyond the weather the policy is judged in
+            (docs/learning.md, "Training in harsher weather").
         num_threads: torch intra-op threads (``torch.set_num_threads``); 0 keeps torch's
             default. 1 is fastest for the paper's small batches (8 envs, minibatch 64) and for
             parallel sweeps: several threads on tiny tensors spin and oversubscribe the cores
@@ -126,6 +132,7 @@ class TrainConfig:
     eval_every: int = 10
     eval_trials: int = 20
     select_best: bool = False
+    disturbance_scale: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -168,6 +175,10 @@ class RunConfig:
         if t.select_best and (t.eval_every < 1 or t.mode == "adversary_vs_uic"):
             raise ValueError("train.select_best needs the learning curve (train.eval_every > 0) "
                              "and a trained aircraft (not adversary_vs_uic)")
+        if not (isinstance(t.disturbance_scale, (int, float)) and 0.0 < t.disturbance_scale
+                and math.isfinite(t.disturbance_scale)):
+            raise ValueError(f"train.disturbance_scale must be a positive number, "
+                             f"got {t.disturbance_scale!r}")
         if t.eval_every > 0 and t.eval_trials < 1:
             raise ValueError("train.eval_trials must be >= 1 when train.eval_every > 0")
         if not isinstance(t.num_threads, int) or t.num_threads < 0:
@@ -204,6 +215,17 @@ class RunConfig:
     @property
     def fixed_aircraft(self) -> str | None:
         return TRAIN_MODES[self.train.mode][2]
+
+    @property
+    def train_env(self) -> EnvConfig:
+        """The training envs' config: ``env`` with ``train.disturbance_scale`` applied."""
+        k = self.train.disturbance_scale
+        if k == 1.0:
+            return self.env
+        d = self.env.disturbances
+        lo, hi = d.wind_speed
+        return self.env.replace(disturbances=dataclasses.replace(
+            d, wind_speed=(lo * k, hi * k), w20=d.w20 * k))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -152,7 +152,7 @@ class Trainer:
     # ----------------------------------------------------------------- set-up
     def _make_env(self, seed: int) -> Cz150TorchRLEnv:
         cfg = self.cfg
-        return Cz150TorchRLEnv(cfg.train.n_envs, cfg.env, cfg.aircraft, self.device,
+        return Cz150TorchRLEnv(cfg.train.n_envs, cfg.train_env, cfg.aircraft, self.device,
                                opponents=self.opponents, compile_core=cfg.train.compile_env,
                                seed=seed, info_keys=("path_error",))
 

@@ -225,3 +225,26 @@ def test_select_best_delivers_the_best_scoring_iterate(tmp_path) -> None:
     assert torch.equal(pol(x), pol_best(x))
     with pytest.raises(ValueError, match="select_best"):
         dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, eval_every=0))
+
+
+def test_disturbance_scale_hardens_the_training_envs_only(tmp_path) -> None:
+    """train.disturbance_scale multiplies the training envs' wind range and w20; the
+    validation trials keep env.disturbances."""
+    import dataclasses
+
+    cfg = tiny_config(mode="stochastic")
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, disturbance_scale=1.5,
+                                                             eval_trials=2))
+    d = cfg.env.disturbances
+    tr = Trainer(cfg, tmp_path)
+    trained = tr.env.core.cfg.disturbances
+    assert trained.wind_speed == pytest.approx((1.5 * d.wind_speed[0], 1.5 * d.wind_speed[1]))
+    assert trained.w20 == pytest.approx(1.5 * d.w20)
+    assert trained.sensor_std == d.sensor_std and trained.max_delay == d.max_delay
+    tr.learning_curve_point()
+    assert tr._eval_core.cfg.disturbances == d
+    plain = tiny_config()
+    assert plain.train_env is plain.env  # scale 1: the env itself
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="train.disturbance_scale"):
+            RunConfig(train=TrainConfig(disturbance_scale=bad))
