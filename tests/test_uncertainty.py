@@ -145,3 +145,50 @@ def test_none_mode_starts_at_zero() -> None:
     core = GameCore(EnvConfig(uncertainty="none"))
     state = core.initial_state(torch.arange(4), torch.zeros(4, dtype=torch.long))
     assert (state["delta_c"] == 0).all()
+
+
+def _dwell_actions(p: float, n: int = 64, steps: int = 600, dwell_time: float = 4.0):
+    core = GameCore(EnvConfig(uncertainty="stochastic", stochastic_dwell=p,
+                              dwell_time=dwell_time, dtype="float64"))
+    state = core.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
+    acts = []
+    for k in range(steps):
+        acts.append(core._stochastic_action({**state, "t": torch.full((n,), k)}))
+    return core, state, torch.stack(acts, 1)  # (n, steps, 6)
+
+
+def test_dwell_process_holds_bounds_and_redraws_them() -> None:
+    """env.stochastic_dwell=1: every action is +-1, constant between re-draws that come at
+    most once per dwell_time per channel; Delta_C then sits at its bounds most of the time."""
+    core, state, a = _dwell_actions(1.0)
+    period = round(4.0 / core.cfg.dt)
+    assert set(a.unique().tolist()) == {-1.0, 1.0}
+    flips = (a[:, 1:] != a[:, :-1]).sum(1)  # (n, 6) re-draws that changed the bound
+    assert (flips <= a.shape[1] // period + 1).all() and flips.sum() > 0
+    assert (a[:, :, 0] > 0).float().mean().item() == pytest.approx(0.5, abs=0.1)
+    proc, d, at_bound = core.process, state["delta_c"], []
+    for k in range(a.shape[1]):
+        d = proc.step(d, a[:, k])
+        at_bound.append(((d - proc.delta_min).abs() < 1e-12) | ((d - proc.delta_max).abs() < 1e-12))
+    assert torch.stack(at_bound).float().mean().item() > 0.5
+
+
+def test_dwell_share_and_default_uniform() -> None:
+    """stochastic_dwell=p picks about p of the episodes; 0 (the default) is the uniform
+    process bit for bit; evaluation cores fly the uniform process."""
+    from cz150_marl.evaluation.trials import make_core
+
+    _, _, a = _dwell_actions(0.5, n=400, steps=3)
+    picked = (a.abs() == 1.0).all(-1).all(-1)
+    assert picked.float().mean().item() == pytest.approx(0.5, abs=0.08)
+    _, _, uniform = _dwell_actions(0.0, n=8, steps=5)
+    core = GameCore(EnvConfig(uncertainty="stochastic", dtype="float64"))
+    state = core.initial_state(torch.arange(8), torch.zeros(8, dtype=torch.long))
+    ref = torch.stack([core._stochastic_action({**state, "t": torch.full((8,), k)})
+                       for k in range(5)], 1)
+    assert torch.equal(uniform, ref) and (uniform.abs() < 1).all()
+    ev = make_core(EnvConfig(stochastic_dwell=0.7), "stochastic")
+    assert ev.cfg.stochastic_dwell == 0.0
+    for bad in ({"stochastic_dwell": 1.5}, {"stochastic_dwell": -0.1}, {"dwell_time": 0.0}):
+        with pytest.raises(ValueError, match="env.stochastic_dwell|env.dwell_time"):
+            EnvConfig(**bad)

@@ -117,6 +117,16 @@ class EnvConfig:
             pattern (gammas stay uniform); empty = uniform, as the paper. A training-time
             reset distribution: evaluation always draws patterns uniformly
             (:func:`cz150_marl.evaluation.trials.make_core`).
+        stochastic_dwell: probability that an episode's stochastic Delta_C follows the
+            *dwell* process instead of the uniform one (default 0, as the paper): each channel
+            heads for a bound at its full rate and holds it, re-drawing which bound every
+            ``dwell_time`` seconds (channels independent, random phases), so the aircraft
+            meets sustained worst-case combinations like those a trained adversary holds
+            (docs/learning.md, "Training against bound-holding Delta_C"). Applies wherever
+            Delta_C is stochastic (the stochastic mode, and the envs without the adversary
+            under ``train.adversary_share`` < 1). A training-time option: evaluation always
+            flies the uniform process (:func:`cz150_marl.evaluation.trials.make_core`).
+            dwell_time: seconds between re-draws of a channel's bound.
         disturbances, reward, termination, initial_offset: nested configs.
         dtype: "float32" or "float64" for the simulation tensors.
     """
@@ -138,6 +148,8 @@ class EnvConfig:
     integral_scale: tuple[float, ...] = ()
     obs_squash: str = "clip"
     kappa_weights: tuple[float, ...] = ()
+    stochastic_dwell: float = 0.0
+    dwell_time: float = 10.0
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
@@ -182,6 +194,12 @@ class EnvConfig:
                 or sum(self.kappa_weights) <= 0):
             raise ValueError("env.kappa_weights needs one non-negative weight per env.kappas "
                              f"entry, not all zero (or none: uniform), got {self.kappa_weights!r}")
+        if not 0.0 <= self.stochastic_dwell <= 1.0:
+            raise ValueError(f"env.stochastic_dwell must be a probability in [0, 1], "
+                             f"got {self.stochastic_dwell!r}")
+        if not (self.dwell_time >= self.dt and math.isfinite(self.dwell_time)):
+            raise ValueError(f"env.dwell_time must be at least one step (env.dt), "
+                             f"got {self.dwell_time!r}")
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"env.dtype must be 'float32' or 'float64', got {self.dtype!r}")
 

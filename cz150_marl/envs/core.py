@@ -492,8 +492,22 @@ class GameCore:
         return _policy.clips_action(policy)
 
     def _stochastic_action(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
-        """The stochastic mode's Delta_C action (B, 6): i.i.d. uniform on [-1, 1], seeded."""
-        return 2.0 * rng.uniform(state["key"], state["t"], rng.CH_STOCHASTIC, 6, self.dtype) - 1.0
+        """The stochastic Delta_C action (B, 6), seeded: i.i.d. uniform on [-1, 1]; in the
+        episodes that ``env.stochastic_dwell`` picks, +-1 per channel, re-drawn every
+        ``env.dwell_time`` (a random phase per episode and channel)."""
+        key, t = state["key"], state["t"]
+        a = 2.0 * rng.uniform(key, t, rng.CH_STOCHASTIC, 6, self.dtype) - 1.0
+        p = self.cfg.stochastic_dwell
+        if p <= 0.0:
+            return a
+        period = max(1, round(self.cfg.dwell_time / self.cfg.dt))
+        episode = torch.full_like(t, -1)  # step -1: the episode's own draws
+        u = rng.uniform(key, episode, rng.CH_DWELL, 7, self.dtype)
+        block = (t.unsqueeze(-1) + (u[:, :6] * period).long()) // period  # (B, 6)
+        sign = torch.cat([rng.uniform(key, block[:, i], rng.CH_DWELL + i, 1, self.dtype)
+                          for i in range(6)], dim=-1)
+        dwell = torch.where(sign < 0.5, -1.0, 1.0).to(a.dtype)
+        return torch.where(u[:, 6:] < p, dwell, a)
 
     def step_eager(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
               adversary_action: torch.Tensor | None = None, clip_action: bool = True,

@@ -68,7 +68,8 @@ def _env_diff(a: Any, b: Any) -> list[str]:
     not the reward (no evaluation metric uses it), not the training reset distribution.
     """
     da, db = dataclasses.asdict(a), dataclasses.asdict(b)
-    skip = {"uncertainty", "kappa_weights", "reward", *OBSERVATION_FIELDS}
+    skip = {"uncertainty", "kappa_weights", "stochastic_dwell", "dwell_time", "reward",
+            *OBSERVATION_FIELDS}
     return sorted(k for k in da if k not in skip and da[k] != db.get(k))
 
 

@@ -48,13 +48,14 @@ def make_core(env: EnvConfig, condition: str, aircraft: AircraftParams | None = 
               device: str | torch.device = "cpu", compile: bool = False) -> GameCore:
     """The game core of one evaluation condition (env uncertainty = condition).
 
-    Patterns are drawn uniformly whatever the run's ``env.kappa_weights`` (a training-time
-    reset distribution), so every controller is evaluated on the same trial distribution.
+    Patterns are drawn uniformly whatever the run's ``env.kappa_weights`` and stochastic
+    Delta_C is the uniform process whatever its ``env.stochastic_dwell`` (training-time
+    distributions), so every controller is evaluated on the same trial distribution.
     """
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r} (known: {CONDITIONS})")
-    return GameCore(env.replace(uncertainty=condition, kappa_weights=()), aircraft,
-                    device=device, compile=compile)
+    return GameCore(env.replace(uncertainty=condition, kappa_weights=(), stochastic_dwell=0.0),
+                    aircraft, device=device, compile=compile)
 
 
 class AdversaryView:
