@@ -41,7 +41,7 @@ def main() -> None:
     params, speed = AircraftParams(), args.airspeed
     lo, hi = (t.to(torch.float64) for t in command_limits(params))
     u = params.uncertainty
-    vertices = torch.tensor(list(itertools.product(*zip(u.delta_min, u.delta_max))))
+    vertices = torch.tensor(list(itertools.product(*zip(u.delta_min, u.delta_max, strict=True))))
     betas = torch.linspace(-0.35, 0.35, 15)
     segments = [(1e-9, 0.0)] + [(k, g) for k in K_REF for g in GAMMA_REF]
 
