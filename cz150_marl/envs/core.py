@@ -494,7 +494,8 @@ class GameCore:
     def _stochastic_action(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
         """The stochastic Delta_C action (B, 6), seeded: i.i.d. uniform on [-1, 1]; in the
         episodes that ``env.stochastic_dwell`` picks, +-1 per channel, re-drawn every
-        ``env.dwell_time`` (a random phase per episode and channel)."""
+        ``env.dwell_time`` (a random phase per episode and channel).
+        """
         key, t = state["key"], state["t"]
         a = 2.0 * rng.uniform(key, t, rng.CH_STOCHASTIC, 6, self.dtype) - 1.0
         p = self.cfg.stochastic_dwell
