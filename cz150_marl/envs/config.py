@@ -217,16 +217,17 @@ class EnvConfig:
     def replace(self, **changes: Any) -> EnvConfig:
         return dataclasses.replace(self, **changes)
 
-    def with_observation_of(self, other: EnvConfig) -> EnvConfig:
+    def with_interface_of(self, other: EnvConfig) -> EnvConfig:
         """The world of this config (dynamics, disturbances, uncertainty, paths, reward)
-        observed as under ``other``: its :data:`OBSERVATION_FIELDS`. The evaluation flies
-        each trained policy with the observation it was trained on.
+        with the aircraft interface of ``other``: its :data:`INTERFACE_FIELDS` (how the
+        aircraft observes, how its action maps to commands). The evaluation flies each trained
+        policy through the interface it was trained with.
         """
-        return self.replace(**{f: getattr(other, f) for f in OBSERVATION_FIELDS})
+        return self.replace(**{f: getattr(other, f) for f in INTERFACE_FIELDS})
 
-    def observation_key(self) -> tuple[Any, ...]:
-        """The values of :data:`OBSERVATION_FIELDS` (equal keys: equal aircraft observations)."""
-        return tuple(getattr(self, f) for f in OBSERVATION_FIELDS)
+    def interface_key(self) -> tuple[Any, ...]:
+        """The values of :data:`INTERFACE_FIELDS` (equal keys: the same aircraft interface)."""
+        return tuple(getattr(self, f) for f in INTERFACE_FIELDS)
 
     @classmethod
     def quiet(cls, **changes: Any) -> EnvConfig:
@@ -242,6 +243,10 @@ class EnvConfig:
 #: with the same random numbers.
 OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
                       "integral_channels", "integral_tau", "integral_scale", "obs_squash")
+#: The aircraft policy's whole interface: its observation and the action-to-command map
+#: (``action_half_range``). Like the observation, the map changes no random number: a trial
+#: flies the same world under any setting of these.
+INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range")
 
 
 _NESTED = {

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from cz150_marl.envs.config import OBSERVATION_FIELDS, EnvConfig
+from cz150_marl.envs.config import INTERFACE_FIELDS, EnvConfig
 from cz150_marl.envs.core import GameCore
 from cz150_marl.evaluation.adversary import AdversaryInfo, resolve_adversary
 from cz150_marl.evaluation.config import EvalConfig
@@ -64,35 +64,37 @@ TRIAL_COLUMNS = ("controller", "method", "group", "kind", "n_iter", "run_seed", 
 
 
 def _env_diff(a: Any, b: Any) -> list[str]:
-    """World settings where a and b differ: not the observation (each policy keeps its own),
-    not the reward (no evaluation metric uses it), not the training reset distribution.
+    """World settings where a and b differ: not the aircraft interface (each policy keeps its
+    own observation and action map), not the reward (no evaluation metric uses it), not the
+    training-time distributions (reset patterns, dwell process).
     """
     da, db = dataclasses.asdict(a), dataclasses.asdict(b)
     skip = {"uncertainty", "kappa_weights", "stochastic_dwell", "dwell_time", "reward",
-            *OBSERVATION_FIELDS}
+            *INTERFACE_FIELDS}
     return sorted(k for k in da if k not in skip and da[k] != db.get(k))
 
 
 def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
-    """The evaluation env observed as controller c was trained to observe it."""
+    """The evaluation env with the aircraft interface controller c was trained with."""
     trained = c.info.get("env") if c.kind == "rl" else None
-    return cfg.env.with_observation_of(trained) if trained is not None else cfg.env
+    return cfg.env.with_interface_of(trained) if trained is not None else cfg.env
 
 
 class _Cores:
-    """The cores of one condition: the evaluation env's, plus one per other observation layout
-    among the controllers (same world and trials, common random numbers); the adversary plays
-    in each through an :class:`AdversaryView` of the evaluation env.
+    """The cores of one condition: the evaluation env's, plus one per other aircraft interface
+    (observation layout, action map) among the controllers (same world and trials, common
+    random numbers); the adversary plays in each through an :class:`AdversaryView` of the
+    evaluation env.
     """
 
     def __init__(self, cfg: EvalConfig, condition: str, device: torch.device, compile: bool):
         self.cfg, self.condition, self.device, self.compile = cfg, condition, device, compile
         self.base = make_core(cfg.env, condition, cfg.aircraft, device, compile)
-        self._cores = {cfg.env.observation_key(): self.base}
+        self._cores = {cfg.env.interface_key(): self.base}
 
     def for_controller(self, c: Controller) -> GameCore:
         env = _observed_env(self.cfg, c)
-        key = env.observation_key()
+        key = env.interface_key()
         if key not in self._cores:
             self._cores[key] = make_core(env, self.condition, self.cfg.aircraft, self.device,
                                          self.compile)
@@ -120,7 +122,8 @@ def collect_controllers(cfg: EvalConfig, device: torch.device
         diff = _env_diff(c.info["env"], cfg.env)
         if diff:
             notes.append(f"{r}: trained with env settings {diff} differing from the "
-                         "evaluation env (it flies the evaluation's world, observed as trained)")
+                         "evaluation env (it flies the evaluation's world through its own "
+                         "interface)")
         controllers.append(c)
     controllers += [baseline_controller(b) for b in cfg.baselines]
     if not controllers:

@@ -64,7 +64,7 @@ class AdversaryView:
 
     The adversary's observation is the aircraft's scaled tracking error plus Delta_C, so it
     depends on the aircraft's observation options. An evaluation flies each trained policy in
-    a core with its own options (:meth:`EnvConfig.with_observation_of`); wrapped in this view,
+    a core with its own options (:meth:`EnvConfig.with_interface_of`); wrapped in this view,
     the one evaluation adversary sees, and does, the same against every controller. In a core
     with ``view``'s options its actions equal the unwrapped policy's, bit for bit.
     """

@@ -15,7 +15,7 @@ import pytest
 import torch
 import yaml
 
-from cz150_marl.envs.config import OBSERVATION_FIELDS, EnvConfig
+from cz150_marl.envs.config import INTERFACE_FIELDS, EnvConfig
 from cz150_marl.evaluation.policies import ZeroPolicy
 from cz150_marl.evaluation.trials import AdversaryView, make_core, run_trials, trial_seeds
 
@@ -50,11 +50,12 @@ def _same(a: dict, b: dict) -> None:
 def test_observation_fields_are_not_the_world() -> None:
     base = EnvConfig()
     trained = EnvConfig(observation="paper", disturbances=dataclasses.replace(
-        base.disturbances, wind=False), **RECIPE)
-    seen = base.with_observation_of(trained)
-    assert seen.observation_key() == trained.observation_key()
+        base.disturbances, wind=False), action_half_range=(0.4, 0.55, 0.55, 60.0), **RECIPE)
+    seen = base.with_interface_of(trained)
+    assert seen.interface_key() == trained.interface_key()
+    assert seen.action_half_range == (0.4, 0.55, 0.55, 60.0)  # the policy's action map
     assert seen.disturbances == base.disturbances  # the world stays the evaluation's
-    assert {f.name for f in dataclasses.fields(EnvConfig)} >= set(OBSERVATION_FIELDS)
+    assert {f.name for f in dataclasses.fields(EnvConfig)} >= set(INTERFACE_FIELDS)
 
 
 @pytest.mark.parametrize("condition", ["stochastic", "adversarial"])
@@ -63,7 +64,7 @@ def test_other_observation_same_trials_same_adversary(condition) -> None:
     trials as in the evaluation env's core; under the adversary, the AdversaryView keeps the
     adversary's actions those of the evaluation env (and in that env it changes nothing)."""
     base = make_core(EnvConfig(), condition)
-    other = make_core(EnvConfig().with_observation_of(EnvConfig(**RECIPE)), condition)
+    other = make_core(EnvConfig().with_interface_of(EnvConfig(**RECIPE)), condition)
     assert other.obs_dim["aircraft"] == base.obs_dim["aircraft"] + 3
     seeds = trial_seeds(N, 5000)
     adv = _RandomAdversary() if condition == "adversarial" else None
@@ -82,7 +83,8 @@ def test_other_observation_same_trials_same_adversary(condition) -> None:
 
 def test_evaluate_a_run_with_its_own_observation(tmp_path) -> None:
     """evaluate.py's pipeline flies a run trained with the recipe's observation (33 channels)
-    beside the zero baseline, in both conditions, with the example episode."""
+    and a wider action map beside the zero baseline, in both conditions, with the example
+    episode."""
     from cz150_marl.evaluation.config import eval_config_from_dict
     from cz150_marl.evaluation.pipeline import evaluate
     from cz150_marl.training.config import LoggingConfig, PPOConfig, RunConfig, TrainConfig
@@ -91,7 +93,8 @@ def test_evaluate_a_run_with_its_own_observation(tmp_path) -> None:
     run = tmp_path / "run"
     from cz150_marl.envs.config import RewardConfig
 
-    cfg = RunConfig(env=EnvConfig(reward=RewardConfig(termination_penalty=50.0), **RECIPE),
+    cfg = RunConfig(env=EnvConfig(reward=RewardConfig(termination_penalty=50.0),
+                                  action_half_range=(0.4, 0.55, 0.55, 60.0), **RECIPE),
                     train=TrainConfig(n_iter=1, n_envs=4, compile_env=False,
                                       compile_update=False, compile_policy=False, eval_every=0),
                     ppo=PPOConfig(n_steps=16, minibatch_size=16, n_epochs=1),
@@ -111,5 +114,6 @@ def test_evaluate_a_run_with_its_own_observation(tmp_path) -> None:
     assert {(r["kind"], r["condition"]) for r in rows} == {
         (k, c) for k in ("rl", "zero") for c in ("stochastic", "adversarial")}
     assert len(record["example"]["controllers"]) >= 1
-    # the observation and the reward are not the world: no "other env settings" warning
+    # the observation, the action map and the reward are not the world: no "other env
+    # settings" warning
     assert not [w for w in record["warnings"] if "env settings" in w]
