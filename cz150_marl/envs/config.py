@@ -122,7 +122,7 @@ class EnvConfig:
             heads for a bound at its full rate and holds it, re-drawing which bound every
             ``dwell_time`` seconds (channels independent, random phases), so the aircraft
             meets sustained worst-case combinations like those a trained adversary holds
-            (docs/learning.md, "Training against bound-holding Delta_C"). Applies wherever
+            (docs/learning.md, "Why the evaluation adversary wins"). Applies wherever
             Delta_C is stochastic (the stochastic mode, and the envs without the adversary
             under ``train.adversary_share`` < 1). A training-time option: evaluation always
             flies the uniform process (:func:`cz150_marl.evaluation.trials.make_core`).

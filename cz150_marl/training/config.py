@@ -111,7 +111,7 @@ class TrainConfig:
             w20 of the training envs only (1.0: they fly ``env.disturbances``). The validation
             trials of the learning curve and every evaluation fly ``env.disturbances``, so a
             scale above 1 trains for a margin beyond the weather the policy is judged in
-            (docs/learning.md, "Training in harsher weather").
+            (docs/learning.md, section 4, "four candidates").
         num_threads: torch intra-op threads (``torch.set_num_threads``); 0 keeps torch's
             default. 1 is fastest for the paper's small batches (8 envs, minibatch 64) and for
             parallel sweeps: several threads on tiny tensors spin and oversubscribe the cores
