@@ -247,6 +247,10 @@ OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
 #: (``action_half_range``). Like the observation, the map changes no random number: a trial
 #: flies the same world under any setting of these.
 INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range")
+#: EnvConfig fields that only shape training (the reset pattern distribution, the dwell
+#: process): evaluation resets them to their defaults, so every controller meets the same
+#: trial distribution.
+TRAINING_FIELDS = ("kappa_weights", "stochastic_dwell", "dwell_time")
 
 
 _NESTED = {

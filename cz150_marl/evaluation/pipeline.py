@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from cz150_marl.envs.config import INTERFACE_FIELDS, EnvConfig
+from cz150_marl.envs.config import INTERFACE_FIELDS, TRAINING_FIELDS, EnvConfig
 from cz150_marl.envs.core import GameCore
 from cz150_marl.evaluation.adversary import AdversaryInfo, resolve_adversary
 from cz150_marl.evaluation.config import EvalConfig
@@ -69,8 +69,7 @@ def _env_diff(a: Any, b: Any) -> list[str]:
     training-time distributions (reset patterns, dwell process).
     """
     da, db = dataclasses.asdict(a), dataclasses.asdict(b)
-    skip = {"uncertainty", "kappa_weights", "stochastic_dwell", "dwell_time", "reward",
-            *INTERFACE_FIELDS}
+    skip = {"uncertainty", "reward", *TRAINING_FIELDS, *INTERFACE_FIELDS}
     return sorted(k for k in da if k not in skip and da[k] != db.get(k))
 
 

@@ -21,6 +21,7 @@ fixed policies; ``reset(mask)`` (if present) is called whenever slots start a tr
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -30,7 +31,7 @@ import torch
 
 from cz150_marl.aircraft import AircraftParams
 from cz150_marl.envs.channels import TRACKING_NAMES
-from cz150_marl.envs.config import EnvConfig
+from cz150_marl.envs.config import TRAINING_FIELDS, EnvConfig
 from cz150_marl.envs.core import GameCore
 from cz150_marl.envs.policy import call_policy, reset_policy
 from cz150_marl.evaluation.metrics import METRIC_COLUMNS, TrialAccumulator
@@ -54,8 +55,10 @@ def make_core(env: EnvConfig, condition: str, aircraft: AircraftParams | None = 
     """
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r} (known: {CONDITIONS})")
-    return GameCore(env.replace(uncertainty=condition, kappa_weights=(), stochastic_dwell=0.0),
-                    aircraft, device=device, compile=compile)
+    defaults = {f.name: f.default for f in dataclasses.fields(EnvConfig)
+                if f.name in TRAINING_FIELDS}
+    return GameCore(env.replace(uncertainty=condition, **defaults), aircraft, device=device,
+                    compile=compile)
 
 
 class AdversaryView:
