@@ -52,6 +52,11 @@ class PPOConfig:
         lr_schedule: ``constant`` (the paper, SB3's default) or ``linear``: the learning rate
             of iteration i is ``lr * (1 - i / train.n_iter)`` (SB3's linear schedule, per
             iteration), an option of this project (docs/learning.md).
+        smoothness: coefficient of a spatial smoothness loss on the aircraft's and the
+            adversary's policy means, ``smoothness * mean ||mu(o) - mu(o + smoothness_sigma *
+            n)||^2`` (CAPS; :func:`cz150_marl.training.models.smoothness_penalty`); 0 (the
+            paper) turns it off. smoothness_sigma: the observation noise of that loss, in the
+            scaled observation's units.
 
     The defaults are the training recipe of this project (docs/learning.md); ``ppo=paper``
     (``conf/ppo/paper.yaml``: these defaults with ``gamma`` 0.99) is Table III with SB3's
@@ -74,6 +79,8 @@ class PPOConfig:
     hidden: tuple[int, ...] = (64, 64)
     log_std_init: float = 0.0
     lr_schedule: str = "constant"
+    smoothness: float = 0.0
+    smoothness_sigma: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -194,9 +201,13 @@ class RunConfig:
             if not lo < value <= hi:
                 raise ValueError(f"{key} must be in ({lo}, {hi}], got {value!r}")
         for key, value in (("ppo.ent_coef", p.ent_coef), ("ppo.vf_coef", p.vf_coef),
-                           ("ppo.max_grad_norm", p.max_grad_norm), ("ppo.adam_eps", p.adam_eps)):
+                           ("ppo.max_grad_norm", p.max_grad_norm), ("ppo.adam_eps", p.adam_eps),
+                           ("ppo.smoothness", p.smoothness)):
             if value < 0:
                 raise ValueError(f"{key} must be non-negative, got {value!r}")
+        if not (p.smoothness_sigma > 0 and math.isfinite(p.smoothness_sigma)):
+            raise ValueError(f"ppo.smoothness_sigma must be a positive number, "
+                             f"got {p.smoothness_sigma!r}")
         if p.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"ppo.lr_schedule must be one of {LR_SCHEDULES}, got "
                              f"{p.lr_schedule!r}")

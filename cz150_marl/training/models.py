@@ -16,6 +16,7 @@ native batched env and on TorchRL's ``PettingZooWrapper``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,7 @@ from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
 __all__ = ["mlp", "GaussianPolicyNet", "make_actor", "make_critic", "DeterministicPolicy",
-           "save_policy", "load_policy"]
+           "save_policy", "load_policy", "smoothness_penalty"]
 
 
 def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...] = (64, 64), out_gain: float = 1.0,
@@ -115,6 +116,21 @@ def policy_net(actor: ProbabilisticActor) -> GaussianPolicyNet:
         if isinstance(m, GaussianPolicyNet):
             return m
     raise TypeError("actor does not contain a GaussianPolicyNet")
+
+
+def smoothness_penalty(net: GaussianPolicyNet, coef: float,
+                       sigma: float) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``ppo.smoothness``: a spatial smoothness loss on the policy's mean (CAPS, Mysore et al.
+    2021): ``coef * mean ||mu(o) - mu(o + sigma * n)||^2`` over a minibatch of observations o,
+    n standard normal. It penalises the policy's gain around the states it visits, the high
+    gains that trade stability margin for tracking (docs/learning.md, section 4).
+    """
+
+    def penalty(obs: torch.Tensor) -> torch.Tensor:
+        noisy = obs + sigma * torch.randn_like(obs)
+        return coef * (net.mean(obs) - net.mean(noisy)).square().sum(-1).mean()
+
+    return penalty
 
 
 def save_policy(path: str | Path, net: GaussianPolicyNet, metadata: dict[str, Any]) -> None:

@@ -47,6 +47,7 @@ from cz150_marl.training.models import (
     make_critic,
     policy_net,
     save_policy,
+    smoothness_penalty,
 )
 from cz150_marl.training.update import (
     compiled_update_step,
@@ -192,7 +193,10 @@ class Trainer:
         make = compiled_update_step if self.cfg.train.compile_update else eager_update_step
         split = (len(list(self.actor[g].parameters())) if self.cfg.ppo.separate_grad_clip
                  else None)
-        return make(self.loss[g], self.optim[g], g, self.cfg.ppo.max_grad_norm, split)
+        p = self.cfg.ppo
+        reg = (smoothness_penalty(policy_net(self.actor[g]), p.smoothness, p.smoothness_sigma)
+               if p.smoothness > 0 else None)
+        return make(self.loss[g], self.optim[g], g, p.max_grad_norm, split, reg)
 
     # ---------------------------------------------------------------- updates
     def learning_rate(self) -> float:

@@ -42,13 +42,19 @@ def loss_keys(group: str) -> list[tuple[str, str]]:
     return [(group, k) for k in LOSS_KEYS]
 
 
+Regularizer = Callable[[torch.Tensor], torch.Tensor]
+
+
 def _loss_terms(loss: ClipPPOLoss, keys: Sequence[tuple[str, str]],
-                tensors: Sequence[torch.Tensor]) -> tuple[torch.Tensor, TensorDict]:
+                tensors: Sequence[torch.Tensor],
+                regularizer: Regularizer | None = None) -> tuple[torch.Tensor, TensorDict]:
     sub = TensorDict(dict(zip(keys, tensors, strict=True)), batch_size=tensors[0].shape[:1])
     out = loss(sub)
     total = out["loss_objective"] + out["loss_critic"]
     if "loss_entropy" in out.keys():
         total = total + out["loss_entropy"]
+    if regularizer is not None:  # reads the minibatch's observations (LOSS_KEYS[0])
+        total = total + regularizer(tensors[0])
     return total, out
 
 
@@ -67,19 +73,22 @@ def _clip_parts(n: int, split: int | None) -> list[slice]:
 
 
 def eager_update_step(loss: ClipPPOLoss, optim: torch.optim.Adam, group: str,
-                      max_grad_norm: float, split: int | None = None) -> UpdateStep:
+                      max_grad_norm: float, split: int | None = None,
+                      regularizer: Regularizer | None = None) -> UpdateStep:
     """The minibatch step as backward + ``clip_grad_norm_`` + ``Adam.step`` (module docstring).
 
     ``split``: clip the first ``split`` parameters (the actor's) and the rest (the critic's)
     to ``max_grad_norm`` separately (``ppo.separate_grad_clip``); None clips all of them as one
     norm (SB3). The reported gradient norm is always the total norm before clipping.
+    ``regularizer``: an extra loss term of the minibatch's observations, added to ClipPPOLoss's
+    (``ppo.smoothness``: :func:`cz150_marl.training.models.smoothness_penalty`).
     """
     keys = loss_keys(group)
     params = [p for grp in optim.param_groups for p in grp["params"]]
     parts = _clip_parts(len(params), split)
 
     def step(*tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        total, out = _loss_terms(loss, keys, tensors)
+        total, out = _loss_terms(loss, keys, tensors, regularizer)
         total.backward()
         norms = [torch.nn.utils.clip_grad_norm_(params[sl], max_grad_norm) for sl in parts]
         gn = torch.stack(norms).square().sum().sqrt()
@@ -110,18 +119,19 @@ def init_adam_state(optim: torch.optim.Adam) -> None:
 
 
 def compiled_update_step(loss: ClipPPOLoss, optim: torch.optim.Adam, group: str,
-                         max_grad_norm: float, split: int | None = None) -> UpdateStep:
+                         max_grad_norm: float, split: int | None = None,
+                         regularizer: Regularizer | None = None) -> UpdateStep:
     """The minibatch step as one compiled graph (module docstring).
 
     The optimizer must be a single-group ``torch.optim.Adam`` without weight decay, amsgrad,
     fused or capturable; its hyperparameters are read at compile time (changing ``lr`` later
     recompiles). Falls back to :func:`eager_update_step` if this torch lacks dynamo's
-    ``trace_autograd_ops``. ``split`` as in :func:`eager_update_step`.
+    ``trace_autograd_ops``. ``split`` and ``regularizer`` as in :func:`eager_update_step`.
     """
     from torch.optim.adam import adam as functional_adam
 
     if not hasattr(torch._dynamo.config, "trace_autograd_ops"):
-        return eager_update_step(loss, optim, group, max_grad_norm, split)
+        return eager_update_step(loss, optim, group, max_grad_norm, split, regularizer)
     if len(optim.param_groups) != 1 or optim.param_groups[0]["weight_decay"]:
         raise ValueError("compiled_update_step needs one Adam param group, no weight decay")
     keys = loss_keys(group)
@@ -132,7 +142,7 @@ def compiled_update_step(loss: ClipPPOLoss, optim: torch.optim.Adam, group: str,
     init_adam_state(optim)
 
     def step(*tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        total, out = _loss_terms(loss, keys, tensors)
+        total, out = _loss_terms(loss, keys, tensors, regularizer)
         grads = torch.autograd.grad(total, params)
         with torch.no_grad():
             # clip_grad_norm_'s arithmetic per part: 2-norm, coefficient max / (norm + 1e-6) <= 1
