@@ -8,7 +8,7 @@ from test_update import N_ACTOR, _batch, _setup
 
 from cz150_marl.training.config import PPOConfig, RunConfig
 from cz150_marl.training.models import GaussianPolicyNet, policy_net, smoothness_penalty
-from cz150_marl.training.update import compiled_update_step, eager_update_step
+from cz150_marl.training.update import eager_update_step
 
 
 def test_penalty_of_a_linear_policy_is_its_gain() -> None:
@@ -50,23 +50,6 @@ def test_update_with_smoothness_moves_only_the_policy_mean() -> None:
             assert not torch.equal(a, b), names[k]
         else:
             torch.testing.assert_close(a, b)  # log_std and the critic
-
-
-@pytest.mark.slow  # compiles
-def test_compiled_update_applies_the_regularizer_as_eager() -> None:
-    """A deterministic stand-in regularizer: the compiled step equals the eager one."""
-    outs = []
-    for make in (eager_update_step, compiled_update_step):
-        loss, optim, params = _setup(0)
-        net = policy_net(loss.actor_network)
-        step = make(loss, optim, "aircraft", 0.5,
-                    regularizer=lambda obs, net=net: 3.0 * net.mean(obs).square().mean())
-        g = torch.Generator().manual_seed(1)
-        for _ in range(3):
-            step(*_batch(64, g))
-        outs.append([p.detach().clone() for p in params])
-    for a, b in zip(*outs, strict=True):
-        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("field,value", [("smoothness", -0.1), ("smoothness_sigma", 0.0),

@@ -85,13 +85,23 @@ def test_init_adam_state_matches_adams_lazy_init() -> None:
 
 
 @pytest.mark.slow  # compiles
-def test_compiled_split_clip_matches_eager_split_clip() -> None:
-    """ppo.separate_grad_clip: actor and critic clipped to the norm each, both paths agree."""
+def test_compiled_options_match_eager_options() -> None:
+    """The optional parts of the step, in one compile: ppo.separate_grad_clip (actor and critic
+    clipped to the norm each) and a regularizer (ppo.smoothness's slot; here a deterministic
+    stand-in of the policy mean, so both paths see the same numbers).
+    """
+    from cz150_marl.training.models import policy_net
+
     loss_e, optim_e, params_e = _setup(0)
     loss_c, optim_c, params_c = _setup(0)
     split = N_ACTOR  # the actor's parameters come first in the optimizer
-    eager = eager_update_step(loss_e, optim_e, "aircraft", 0.5, split)
-    compiled = compiled_update_step(loss_c, optim_c, "aircraft", 0.5, split)
+
+    def reg(loss):
+        net = policy_net(loss.actor_network)
+        return lambda obs: 3.0 * net.mean(obs).square().mean()
+
+    eager = eager_update_step(loss_e, optim_e, "aircraft", 0.5, split, reg(loss_e))
+    compiled = compiled_update_step(loss_c, optim_c, "aircraft", 0.5, split, reg(loss_c))
     _assert_same_steps(eager, compiled, params_e, params_c, 3)
 
 
