@@ -158,6 +158,8 @@ env:
   integral_scale: []
   obs_squash: clip
   kappa_weights: []
+  stochastic_dwell: 0.0
+  dwell_time: 10.0
   disturbances:
     wind: true
     wind_speed:
@@ -230,6 +232,7 @@ train:
   eval_every: 10
   eval_trials: 20
   select_best: false
+  disturbance_scale: 1.0
 ppo:
   lr: 0.0003
   adam_eps: 1.0e-05
