@@ -27,8 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-#: The T1 targets of docs/learning.md (the selection score's scales).
-SCALE = {"mpe": 3.0, "maxpe": 8.0, "failed": 0.02}
+from cz150_marl.training.rarl import SELECT_SCALE  # the T1 targets, kept in one place
+
+#: ``train.select_best``'s scales under run_trials' per-trial keys.
+SCALE = {{"eval/mpe": "mpe", "eval/maxpe": "maxpe", "eval/failure_rate": "failed"}[k]: v
+         for k, v in SELECT_SCALE.items()}
 
 
 def fly_iterates(run_dir: Path, n_val: int, n_test: int) -> dict[int, dict[str, dict]]:
