@@ -134,7 +134,7 @@ env:
   path_ds: 0.5
   window_back: 3.0
   window_ahead: 15.0
-  observation: paper
+  observation: ground_velocity
   tracking_scale:
   - 1.0
   - 1.0
@@ -143,9 +143,9 @@ env:
   - 0.5
   - 0.5
   - 3.141592653589793
-  - 50.0
-  - 50.0
-  - 50.0
+  - 10.0
+  - 10.0
+  - 10.0
   - 10.0
   - 10.0
   - 10.0
@@ -217,45 +217,37 @@ env:
     attitude: 0.02
     rates: 0.02
   dtype: float32
-train:
-  mode: rarl
-  n_iter: 500
-  n_envs: 8
-  device: cpu
-  compile_env: true
-  compile_update: true
-  compile_policy: true
-  save_every: 10
-  uic_controllers: ''
-  num_threads: 1
-  adversary_share: 1.0
-  eval_every: 10
-  eval_trials: 20
-  select_best: false
-  disturbance_scale: 1.0
-ppo:
-  lr: 0.0003
-  adam_eps: 1.0e-05
-  n_steps: 2048
-  minibatch_size: 64
-  n_epochs: 10
-  gamma: 0.99
-  gae_lambda: 0.95
-  clip_epsilon: 0.2
-  ent_coef: 0.0
-  vf_coef: 0.5
-  max_grad_norm: 0.5
-  normalize_advantage: true
-  separate_grad_clip: false
-  hidden:
-  - 64
-  - 64
-  log_std_init: 0.0
-  lr_schedule: constant
-logging:
-  csv: true
-  tensorboard: true
-  progress: true
-seed: 0
-resume: true
-name: rarl
+runs:
+- results/runs/t3_paper500_s0
+- results/runs/adversary_vs_uic
+baselines: []
+checkpoint: final
+conditions:
+- stochastic
+- adversarial
+n_trials: 1000
+base_seed: 1000000
+patterns: random
+batch_size: 500
+device: cpu
+compile: true
+threads: 1
+progress: true
+figures: true
+adversary:
+  run: ''
+  checkpoint: final
+  search:
+  - outputs/adversary_vs_uic
+  - multirun/adversary_vs_uic
+  make: false
+  make_overrides: []
+  make_dir: outputs/adversary_vs_uic/train=adversary_vs_uic
+example:
+  enabled: true
+  pattern:
+  - 0.02
+  - 0.21
+  condition: adversarial
+  trial: 0
+  controllers: []

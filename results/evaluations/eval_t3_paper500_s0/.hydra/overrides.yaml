@@ -1,0 +1,2 @@
+- runs=[results/runs/t3_paper500_s0,results/runs/adversary_vs_uic]
+- baselines=[]

@@ -1,0 +1,3 @@
+- experiment=paper
+- train.n_iter=500
+- seed=0
