@@ -7,6 +7,7 @@ Examples:
     python train.py -m train=rarl,stochastic train.n_iter=100,500 seed=0,1,2,3 \
         hydra/launcher=local                          # the paper's 16 + adversary runs
     python train.py train=adversary_vs_uic            # the evaluation adversary
+    python train.py experiment=quick train.population=2   # two seeds side by side, the best kept
 """
 
 from __future__ import annotations
@@ -27,10 +28,19 @@ def main(cfg: DictConfig) -> float:
     from cz150_marl.training.config import run_config_from_dict
     from cz150_marl.training.rarl import Trainer
 
-    run_cfg = run_config_from_dict(OmegaConf.to_container(cfg, resolve=True))
+    data = OmegaConf.to_container(cfg, resolve=True)
+    run_cfg = run_config_from_dict(data)
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
+    if run_cfg.train.population > 1:  # members side by side, the best delivered
+        from cz150_marl.training.population import train_population
+
+        pop = train_population(data, run_dir)
+        best = pop["members"][pop["winner"]]
+        print(f"run directory: {run_dir}\ndelivered member {pop['winner_dir']} (best score "
+              f"{best['best_score']:.3f} at iteration {best['best_iteration']})")
+        return best["final_path_error"]
     row = Trainer(run_cfg, run_dir).run()
     key = "rollout/aircraft/path_error_mean"
     value = float(row.get(key, row.get("rollout/adversary/path_error_mean", float("nan"))))

@@ -106,7 +106,11 @@ def main() -> None:
     else:
         overrides, train_s = ["(not trained here)"], float("nan")
         metrics = run_dir / "metrics.csv"
-        if metrics.exists():  # the run's own wall time: collection + updates + evaluations
+        population = run_dir / "population.json"
+        if population.exists():  # train.population: the members' wall times, side by side
+            members = json.loads(population.read_text())["members"]
+            train_s = max(float(m["wall_s"]) for m in members)
+        elif metrics.exists():  # the run's own wall time: collection + updates + evaluations
             import csv
 
             with open(metrics, newline="") as fh:

@@ -31,4 +31,4 @@ hydra:
       override_dirname:
         exclude_keys: [resume, logging.progress, logging.tensorboard, hydra.launcher.n_jobs,
                        train.device, train.compile_env, train.compile_update,
-                       train.compile_policy, train.num_threads]
+                       train.compile_policy, train.num_threads, train.population_workers]

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -44,10 +45,15 @@ class Curve:
 
 
 def load_curve(run_dir: str | Path) -> Curve:
-    """Read a run's evaluated rows; ``ValueError`` if it logged none (``train.eval_every=0``)."""
+    """Read a run's evaluated rows (a population's: its delivered member's); ``ValueError`` if it
+    logged none (``train.eval_every=0``).
+    """
     run_dir = Path(run_dir)
     cfg = load_run_config(run_dir)
     path = run_dir / "metrics.csv"
+    population = run_dir / "population.json"
+    if not path.is_file() and population.is_file():  # train.population: the delivered member's
+        path = run_dir / json.loads(population.read_text())["winner_dir"] / "metrics.csv"
     if not path.is_file():
         raise ValueError(f"{run_dir}: no metrics.csv")
     with open(path, newline="") as fh:

@@ -123,6 +123,12 @@ class TrainConfig:
             default. 1 is fastest for the paper's small batches (8 envs, minibatch 64) and for
             parallel sweeps: several threads on tiny tensors spin and oversubscribe the cores
             (figures: docs/benchmarks.md).
+        population: train this many runs that differ only in their seed (member m gets
+            ``seed + 1000 * m``, so member 0 is the run ``population=1`` trains), side by side,
+            and deliver the member whose best learning-curve score is lowest (needs
+            ``select_best``; :mod:`cz150_marl.training.population`). 1: one run.
+        population_workers: members trained at once, each in its own process with
+            ``num_threads`` threads; 0: as many as there are members and CPU cores.
     """
 
     mode: str = "rarl"
@@ -140,6 +146,8 @@ class TrainConfig:
     eval_trials: int = 20
     select_best: bool = False
     disturbance_scale: float = 1.0
+    population: int = 1
+    population_workers: int = 0
 
 
 @dataclass(frozen=True)
@@ -170,11 +178,12 @@ class RunConfig:
         for key, value in (("train.n_iter", t.n_iter), ("train.n_envs", t.n_envs),
                            ("train.save_every", t.save_every), ("ppo.n_steps", p.n_steps),
                            ("ppo.minibatch_size", p.minibatch_size),
-                           ("ppo.n_epochs", p.n_epochs)):
+                           ("ppo.n_epochs", p.n_epochs), ("train.population", t.population)):
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{key} must be a positive integer, got {value!r}")
         for key, value in (("train.eval_every", t.eval_every),
-                           ("train.eval_trials", t.eval_trials)):
+                           ("train.eval_trials", t.eval_trials),
+                           ("train.population_workers", t.population_workers)):
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise ValueError(f"{key} must be a non-negative integer, got {value!r}")
         if not 0.0 < t.adversary_share <= 1.0:
@@ -182,6 +191,9 @@ class RunConfig:
         if t.select_best and (t.eval_every < 1 or t.mode == "adversary_vs_uic"):
             raise ValueError("train.select_best needs the learning curve (train.eval_every > 0) "
                              "and a trained aircraft (not adversary_vs_uic)")
+        if t.population > 1 and not t.select_best:
+            raise ValueError("train.population > 1 chooses its member by the learning-curve "
+                             "score: set train.select_best=true")
         if not (isinstance(t.disturbance_scale, (int, float)) and 0.0 < t.disturbance_scale
                 and math.isfinite(t.disturbance_scale)):
             raise ValueError(f"train.disturbance_scale must be a positive number, "

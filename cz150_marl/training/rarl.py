@@ -88,10 +88,15 @@ class Trainer:
         run_dir: output directory (created).
         fixed_aircraft: policy for a fixed aircraft (``adversary_vs_uic``); built from the
             shipped UIC controllers when None.
+        plain_progress: report progress as a log line every ~5 % of the run instead of a
+            tqdm bar even on a terminal (``logging.progress``; the members of a population,
+            :mod:`cz150_marl.training.population`, share one terminal).
     """
 
-    def __init__(self, cfg: RunConfig, run_dir: str | Path, fixed_aircraft: Any = None) -> None:
+    def __init__(self, cfg: RunConfig, run_dir: str | Path, fixed_aircraft: Any = None,
+                 plain_progress: bool = False) -> None:
         self.cfg = cfg
+        self.plain_progress = plain_progress
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.ckpt_dir = self.run_dir / "checkpoints"
@@ -406,7 +411,7 @@ class Trainer:
             # a live bar on a terminal; in a log file (SLURM, nohup) tqdm's carriage returns
             # would be noise, so there a plain line every ~5 % of the run instead
             bar = tqdm(total=n_iter, initial=self.iteration, desc=self.cfg.train.mode, unit="it",
-                       dynamic_ncols=True, disable=None)
+                       dynamic_ncols=True, disable=True if self.plain_progress else None)
             if bar.disable:
                 bar = None
                 plain_every = max(1, n_iter // 20)
@@ -478,6 +483,11 @@ class Trainer:
             self.load_checkpoint(self.ckpt_dir / "best.pt")  # the run delivers the best policy
         self.save_policies()
         return row
+
+    @property
+    def best(self) -> dict[str, float]:
+        """``train.select_best``: the best learning-curve score so far and its iteration."""
+        return dict(self._best)
 
     def _select(self, point: dict[str, float]) -> dict[str, float]:
         """``train.select_best``: keep the iteration's weights in ``checkpoints/best.pt`` when
