@@ -127,6 +127,14 @@ class EnvConfig:
             under ``train.adversary_share`` < 1). A training-time option: evaluation always
             flies the uniform process (:func:`cz150_marl.evaluation.trials.make_core`).
             dwell_time: seconds between re-draws of a channel's bound.
+        attitude_margin_deg, airspeed_margin: a safety margin of the training envs: an
+            episode ends (terminated, with ``reward.termination_penalty``) this many degrees
+            inside ``termination.max_roll_deg`` and ``max_pitch_deg``, and this many m/s above
+            ``termination.min_airspeed`` (default 0, as the paper), so the policy learns to
+            keep away from the states where evaluation ends an episode. A training-time
+            option: evaluation and the learning curve's validation trials fly the limits of
+            ``termination`` (:func:`cz150_marl.evaluation.trials.make_core`;
+            docs/learning.md, section 4, "A training-time safety margin").
         disturbances, reward, termination, initial_offset: nested configs.
         dtype: "float32" or "float64" for the simulation tensors.
     """
@@ -150,6 +158,8 @@ class EnvConfig:
     kappa_weights: tuple[float, ...] = ()
     stochastic_dwell: float = 0.0
     dwell_time: float = 10.0
+    attitude_margin_deg: float = 0.0
+    airspeed_margin: float = 0.0
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
@@ -200,6 +210,13 @@ class EnvConfig:
         if not (self.dwell_time >= self.dt and math.isfinite(self.dwell_time)):
             raise ValueError(f"env.dwell_time must be at least one step (env.dt), "
                              f"got {self.dwell_time!r}")
+        tc = self.termination
+        if not (0.0 <= self.attitude_margin_deg < min(tc.max_roll_deg, tc.max_pitch_deg)):
+            raise ValueError(f"env.attitude_margin_deg must be in [0, min(max_roll_deg, "
+                             f"max_pitch_deg)), got {self.attitude_margin_deg!r}")
+        if not (0.0 <= self.airspeed_margin < tc.max_airspeed - tc.min_airspeed):
+            raise ValueError(f"env.airspeed_margin must be in [0, max_airspeed - min_airspeed),"
+                             f" got {self.airspeed_margin!r}")
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"env.dtype must be 'float32' or 'float64', got {self.dtype!r}")
 
@@ -248,9 +265,10 @@ OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
 #: flies the same world under any setting of these.
 INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range")
 #: EnvConfig fields that only shape training (the reset pattern distribution, the dwell
-#: process): evaluation resets them to their defaults, so every controller meets the same
-#: trial distribution.
-TRAINING_FIELDS = ("kappa_weights", "stochastic_dwell", "dwell_time")
+#: process, the safety margin of the termination limits): evaluation resets them to their
+#: defaults, so every controller meets the same trial distribution and the same limits.
+TRAINING_FIELDS = ("kappa_weights", "stochastic_dwell", "dwell_time", "attitude_margin_deg",
+                   "airspeed_margin")
 
 
 _NESTED = {

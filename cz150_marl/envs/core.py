@@ -151,8 +151,10 @@ class GameCore:
         self.k2 = torch.tensor([rc.k2_rates] * 3 + [rc.k2_attitude] * 3 + [rc.k2_position] * 3,
                                dtype=dt, device=self.device)
         tc = cfg.termination
-        self._max_roll = math.radians(tc.max_roll_deg)
-        self._max_pitch = math.radians(tc.max_pitch_deg)
+        # env.attitude_margin_deg / airspeed_margin: the training envs' safety margin
+        self._max_roll = math.radians(tc.max_roll_deg - cfg.attitude_margin_deg)
+        self._max_pitch = math.radians(tc.max_pitch_deg - cfg.attitude_margin_deg)
+        self._min_airspeed = tc.min_airspeed + cfg.airspeed_margin
         self.max_delay = dcfg.max_delay
         self.agents = cfg.agents
         self.integral_index = [TRACKING_NAMES.index(c) for c in cfg.integral_channels]
@@ -589,7 +591,7 @@ class GameCore:
         terminated = (
             ~finite
             | (obs["path_error"] > tc.max_path_error)
-            | (airspeed < tc.min_airspeed)
+            | (airspeed < self._min_airspeed)
             | (airspeed > tc.max_airspeed)
             | (euler[:, 0].abs() > self._max_roll)
             | (euler[:, 1].abs() > self._max_pitch)
