@@ -7,7 +7,7 @@ Examples:
     python train.py -m train=rarl,stochastic train.n_iter=100,500 seed=0,1,2,3 \
         hydra/launcher=local                          # the paper's 16 + adversary runs
     python train.py train=adversary_vs_uic            # the evaluation adversary
-    python train.py experiment=quick train.population=2   # two seeds side by side, the best kept
+    python train.py experiment=quick train.population=4   # four seeds side by side, ensembled
 """
 
 from __future__ import annotations
@@ -38,8 +38,10 @@ def main(cfg: DictConfig) -> float:
 
         pop = train_population(data, run_dir)
         best = pop["members"][pop["winner"]]
-        print(f"run directory: {run_dir}\ndelivered member {pop['winner_dir']} (best score "
-              f"{best['best_score']:.3f} at iteration {best['best_iteration']})")
+        what = (f"the ensemble of {len(pop['members'])} members" if pop["policy"] == "ensemble"
+                else f"member {pop['winner_dir']}")
+        print(f"run directory: {run_dir}\ndelivered {what}; best member {pop['winner_dir']} "
+              f"(best score {best['best_score']:.3f} at iteration {best['best_iteration']})")
         return best["final_path_error"]
     row = Trainer(run_cfg, run_dir).run()
     key = "rollout/aircraft/path_error_mean"

@@ -13,9 +13,12 @@ then prints, per iterate, MPE / MaxPE / failures on both, and which iterate each
 target ratios) would pick and what it scores on the test trials (the T1 check of
 docs/learning.md, training time aside). Per-trial results go to ``--out`` (npz) when given.
 
+A population (``train.population``, the quick recipe's two members) keeps its iterates in its
+members' run directories: pass one of those (``runs/q1/members/m0_seed1``).
+
 Usage:
     python train.py experiment=quick seed=1 train.save_every=10 hydra.run.dir=runs/q1
-    python benchmarks/iterate_study.py runs/q1 [--val 1000] [--test 300] [--out q1.npz]
+    python benchmarks/iterate_study.py runs/q1/members/m0_seed1 [--val 1000] [--test 300]
 """
 
 from __future__ import annotations

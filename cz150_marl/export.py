@@ -83,7 +83,12 @@ from cz150_marl.physics.actuators import command_limits, command_to_pwm
 from cz150_marl.runs import load_run_config, resolve_checkpoint
 from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.config import RunConfig
-from cz150_marl.training.models import GaussianPolicyNet, make_actor, policy_net
+from cz150_marl.training.models import (
+    GaussianPolicyNet,
+    make_actor,
+    policy_net,
+    policy_net_from_blob,
+)
 
 _N_TRACK = len(TRACKING_NAMES)  # 13 tracking errors lead the aircraft observation
 _N_PAPER = len(AIRCRAFT_OBS_NAMES)  # the paper's 27 channels; extensions follow
@@ -227,8 +232,7 @@ def _net_from_policy_blob(path: Path, blob: dict[str, Any], obs_dim: int, act_di
         if (blob["obs_dim"], blob["act_dim"]) != (obs_dim, act_dim):
             raise ValueError(f"{path}: policy has obs_dim, act_dim = {blob['obs_dim']}, "
                              f"{blob['act_dim']}; the aircraft needs {obs_dim}, {act_dim}")
-        net = GaussianPolicyNet(obs_dim, act_dim, tuple(blob["hidden"]))
-        net.load_state_dict(blob["state_dict"])
+        net = policy_net_from_blob(blob)  # a GaussianPolicyNet or an EnsemblePolicyNet
     except (KeyError, RuntimeError, TypeError) as exc:
         raise ValueError(f"{path}: not a valid cz150_marl policy file "
                          f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from exc

@@ -30,6 +30,8 @@ TRAIN_MODES = {
 
 
 LR_SCHEDULES = ("constant", "linear")
+#: ``train.population_policy``: what a population delivers (cz150_marl.training.population).
+POPULATION_POLICIES = ("best", "ensemble")
 
 
 @dataclass(frozen=True)
@@ -129,6 +131,9 @@ class TrainConfig:
             ``select_best``; :mod:`cz150_marl.training.population`). 1: one run.
         population_workers: members trained at once, each in its own process with
             ``num_threads`` threads; 0: as many as there are members and CPU cores.
+        population_policy: what a population delivers: ``best`` (the member with the lowest
+            best validation score) or ``ensemble`` (the mean action of every member's best
+            iterate, :class:`cz150_marl.training.models.EnsemblePolicyNet`).
     """
 
     mode: str = "rarl"
@@ -148,6 +153,7 @@ class TrainConfig:
     disturbance_scale: float = 1.0
     population: int = 1
     population_workers: int = 0
+    population_policy: str = "best"
 
 
 @dataclass(frozen=True)
@@ -191,6 +197,9 @@ class RunConfig:
         if t.select_best and (t.eval_every < 1 or t.mode == "adversary_vs_uic"):
             raise ValueError("train.select_best needs the learning curve (train.eval_every > 0) "
                              "and a trained aircraft (not adversary_vs_uic)")
+        if t.population_policy not in POPULATION_POLICIES:
+            raise ValueError(f"train.population_policy must be one of {POPULATION_POLICIES}, "
+                             f"got {t.population_policy!r}")
         if t.population > 1 and not t.select_best:
             raise ValueError("train.population > 1 chooses its member by the learning-curve "
                              "score: set train.select_best=true")

@@ -25,8 +25,9 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
-__all__ = ["mlp", "GaussianPolicyNet", "make_actor", "make_critic", "DeterministicPolicy",
-           "save_policy", "load_policy", "smoothness_penalty"]
+__all__ = ["mlp", "GaussianPolicyNet", "EnsemblePolicyNet", "make_actor", "make_critic",
+           "DeterministicPolicy", "save_policy", "load_policy", "policy_net_from_blob",
+           "smoothness_penalty"]
 
 
 def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...] = (64, 64), out_gain: float = 1.0,
@@ -64,6 +65,43 @@ class GaussianPolicyNet(nn.Module):
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         loc = self.mean(obs)
         return loc, self.log_std.exp().expand_as(loc)
+
+
+class _MeanOfMembers(nn.Module):
+    def __init__(self, members: nn.ModuleList) -> None:
+        super().__init__()
+        self.members = members
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.stack([m.mean(obs) for m in self.members]).mean(0)
+
+
+class EnsemblePolicyNet(nn.Module):
+    """The mean action of several :class:`GaussianPolicyNet` of one interface (a population's
+    members, ``train.population_policy=ensemble``): ``mean(obs)`` is the average of the members'
+    means, so it stands wherever a :class:`GaussianPolicyNet` is flown (evaluation, the ONNX
+    export); ``scale`` is the average of the members' standard deviations.
+
+    Args:
+        members: the member nets (at least one), all with the same obs_dim, act_dim, hidden.
+    """
+
+    def __init__(self, members: list[GaussianPolicyNet]) -> None:
+        super().__init__()
+        if not members:
+            raise ValueError("an ensemble needs at least one member")
+        first = members[0]
+        if any((m.obs_dim, m.act_dim, m.hidden) != (first.obs_dim, first.act_dim, first.hidden)
+               for m in members):
+            raise ValueError("ensemble members must share obs_dim, act_dim and hidden")
+        self.obs_dim, self.act_dim, self.hidden = first.obs_dim, first.act_dim, first.hidden
+        self.members = nn.ModuleList(members)
+        self.mean = _MeanOfMembers(self.members)
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc = self.mean(obs)
+        std = torch.stack([m.log_std.exp() for m in self.members]).mean(0)
+        return loc, std.expand_as(loc)
 
 
 def make_actor(group: str, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (64, 64),
@@ -133,12 +171,32 @@ def smoothness_penalty(net: GaussianPolicyNet, coef: float,
     return penalty
 
 
-def save_policy(path: str | Path, net: GaussianPolicyNet, metadata: dict[str, Any]) -> None:
-    """Save a policy net with the metadata needed to rebuild it (atomic write)."""
+def save_policy(path: str | Path, net: GaussianPolicyNet | EnsemblePolicyNet,
+                metadata: dict[str, Any]) -> None:
+    """Save a policy net (or an ensemble: ``members`` says how many) with the metadata needed
+    to rebuild it (atomic write).
+    """
     from cz150_marl.training.checkpoint import atomic_save
 
-    atomic_save({"state_dict": net.state_dict(), "obs_dim": net.obs_dim, "act_dim": net.act_dim,
-                 "hidden": list(net.hidden), "metadata": metadata}, path)
+    blob = {"state_dict": net.state_dict(), "obs_dim": net.obs_dim, "act_dim": net.act_dim,
+            "hidden": list(net.hidden), "metadata": metadata}
+    if isinstance(net, EnsemblePolicyNet):
+        blob["members"] = len(net.members)
+    atomic_save(blob, path)
+
+
+def policy_net_from_blob(blob: dict[str, Any]) -> GaussianPolicyNet | EnsemblePolicyNet:
+    """Rebuild the net of a :func:`save_policy` file's contents (KeyError / RuntimeError /
+    TypeError when it is not one).
+    """
+    dims = (blob["obs_dim"], blob["act_dim"], tuple(blob["hidden"]))
+    if blob.get("members"):
+        net: nn.Module = EnsemblePolicyNet([GaussianPolicyNet(*dims)
+                                            for _ in range(int(blob["members"]))])
+    else:
+        net = GaussianPolicyNet(*dims)
+    net.load_state_dict(blob["state_dict"])
+    return net
 
 
 def load_policy(path: str | Path, device: str | torch.device = "cpu") -> DeterministicPolicy:
@@ -151,9 +209,8 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Determi
 
     blob = load_file(path, device)
     try:
-        net = GaussianPolicyNet(blob["obs_dim"], blob["act_dim"], tuple(blob["hidden"]))
-        net.load_state_dict(blob["state_dict"])
-    except (KeyError, RuntimeError, TypeError) as exc:
+        net = policy_net_from_blob(blob)
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: not a cz150_marl policy file ({exc})") from exc
     pol = DeterministicPolicy(net.to(device))
     pol.metadata = blob.get("metadata", {})

@@ -1,22 +1,30 @@
-"""A population of runs that differ only in their seed; the run delivers the best member.
+"""A population of runs that differ only in their seed, delivered as its best member or as
+the ensemble of all of them.
 
 ``train.population=N`` (with ``train.select_best``) trains N members side by side, each a
-complete run directory under ``members/``, and then delivers the member whose best
-learning-curve score (the validation score of ``train.select_best``,
-:func:`cz150_marl.training.rarl.selection_score`) is lowest. Every member flies the same
-validation trials, so their scores compare. Member m is seeded ``seed + MEMBER_SEED_STRIDE * m``:
-member 0 is exactly the run that ``population=1`` trains with the same seed.
+complete run directory under ``members/``, each delivering its best iterate on the validation
+trials (the score of ``train.select_best``, :func:`cz150_marl.training.rarl.selection_score`).
+Member m is seeded ``seed + MEMBER_SEED_STRIDE * m``: member 0 is exactly the run that
+``population=1`` trains with the same seed. Then ``train.population_policy``:
 
-Why (docs/learning.md, section 4, "A population of two"): single runs of the quick recipe differ
-by seed more than any option moved them, and a run trains on one core, so on a machine with
-two cores a second member costs no wall time.
+* ``best``: the member whose best score is lowest (every member flies the same validation
+  trials, so their scores compare);
+* ``ensemble``: the mean action of every member's best iterate
+  (:class:`~cz150_marl.training.models.EnsemblePolicyNet`), one policy file that evaluation and
+  the ONNX export fly like any other.
+
+Why (docs/learning.md, section 4, "a population of two, and its ensemble"): single runs of the
+quick recipe differ by seed more than any option moved them, their failures fall on different
+trials, and a run trains on one core, so on a machine with two cores a second member costs no
+wall time.
 
 The run directory then holds::
 
     config.yaml          the run's config (train.population = N)
-    population.json      every member's seed, best score and iteration, and the winner
-    policies/            the winner's policies (checkpoint name ``final``)
-    checkpoints/best.pt  the winner's best iterate (checkpoint name ``best``)
+    population.json      every member's seed, best score and iteration, the best member and
+                         what was delivered
+    policies/            the delivered policies (checkpoint name ``final``)
+    checkpoints/best.pt  ``best`` only: the best member's best iterate (checkpoint ``best``)
     members/m<m>_seed<s>/  each member's own run directory (config, metrics, checkpoints)
 
 A killed population resumes like a run: rerunning the same command continues every member
@@ -38,6 +46,7 @@ from typing import Any
 
 from cz150_marl.training.checkpoint import atomic_save, load_file
 from cz150_marl.training.config import run_config_from_dict
+from cz150_marl.training.models import EnsemblePolicyNet, policy_net_from_blob, save_policy
 
 __all__ = ["MEMBER_SEED_STRIDE", "member_configs", "train_population"]
 
@@ -49,7 +58,8 @@ log = logging.getLogger(__name__)
 def member_configs(data: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
     """(directory name, config dict) of every member of the population that ``data`` asks for.
 
-    Each member's config is ``data`` with its own seed and ``train.population = 1``.
+    Each member's config is ``data`` with its own seed and ``train.population = 1`` (the
+    population settings reset to their defaults: a member is a plain run).
     """
     cfg = run_config_from_dict(data)  # validates (population > 1 needs select_best)
     out = []
@@ -57,7 +67,8 @@ def member_configs(data: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
         member = copy.deepcopy(data)
         member["seed"] = cfg.seed + MEMBER_SEED_STRIDE * m
         member.setdefault("train", {})
-        member["train"] = {**member["train"], "population": 1, "population_workers": 0}
+        member["train"] = {**member["train"], "population": 1, "population_workers": 0,
+                           "population_policy": "best"}
         out.append((f"m{m}_seed{member['seed']}", member))
     return out
 
@@ -74,28 +85,75 @@ def _train_member(data: dict[str, Any], run_dir: str, tag: str) -> dict[str, Any
     OmegaConf.save(OmegaConf.create(data), path / "config.yaml")
     cfg = run_config_from_dict(data)
     t0 = time.perf_counter()
-    trainer = Trainer(cfg, path, plain_progress=True)
-    row = trainer.run()
-    best = trainer.best
+    done = _finished(path, cfg.train.n_iter)
+    if done is not None and cfg.resume:  # nothing left to train: no trainer to build
+        best, row = done
+    else:
+        trainer = Trainer(cfg, path, plain_progress=True)
+        row = trainer.run()
+        best = trainer.best
     return {"member": tag, "seed": cfg.seed, "run_dir": str(path),
             "best_score": float(best["score"]), "best_iteration": int(best["iteration"]),
             "final_path_error": float(row.get("rollout/aircraft/path_error_mean", "nan")),
-            "wall_s": round(time.perf_counter() - t0, 1)}
+            "wall_s": round(time.perf_counter() - t0, 1), "train_s": round(_train_s(path), 1)}
+
+
+def _finished(run_dir: Path, n_iter: int) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """(best, last metrics row) of a member whose ``checkpoints/last.pt`` is at ``n_iter`` with
+    its policies saved; None when it has training left.
+    """
+    import csv
+
+    last = run_dir / "checkpoints" / "last.pt"
+    if not (last.is_file() and (run_dir / "policies").is_dir()):
+        return None
+    blob = load_file(last)
+    if int(blob.get("iteration", 0)) < n_iter or int(blob.get("phase", 0)) != 0:
+        return None
+    row: dict[str, Any] = {}
+    if (run_dir / "metrics.csv").is_file():
+        with open(run_dir / "metrics.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        row = {k: float(v) for k, v in rows[-1].items() if v not in ("", None)} if rows else {}
+    return dict(blob.get("best", {"score": float("inf"), "iteration": 0})), row
+
+
+def _train_s(run_dir: Path) -> float:
+    """Collection, update and learning-curve seconds over every part of a run (metrics.csv;
+    compilation and start-up not included), so that a resumed member reports all its work.
+    """
+    import csv
+
+    path = run_dir / "metrics.csv"
+    if not path.is_file():
+        return float("nan")
+    with open(path, newline="") as fh:
+        return sum(float(v) for r in csv.DictReader(fh) for k, v in r.items()
+                   if k.startswith("time/") and k.endswith(("collect_s", "update_s", "eval_s"))
+                   and v not in ("", "nan"))
 
 
 def train_population(data: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
     """Train the population that ``data`` (a plain run-config dict) asks for in ``run_dir``.
 
     Returns the contents of ``population.json``: ``members`` (seed, run directory, best score,
-    best iteration, wall time of each) and ``winner`` (the index of the delivered member).
+    best iteration, ``wall_s``: this call's wall time, ``train_s``: collection, updates and
+    learning-curve points over all parts of the member), ``winner`` (the index of the member
+    with the lowest best score), ``winner_dir`` and ``policy`` (``train.population_policy``:
+    what ``policies/`` holds).
 
     Raises:
         ValueError: the config is invalid (e.g. ``train.population > 1`` without
             ``train.select_best``).
         RuntimeError: a member's training failed (its error is chained).
     """
+    from omegaconf import OmegaConf
+
     cfg = run_config_from_dict(data)
     run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not (run_dir / "config.yaml").is_file():  # train.py has written it; a direct call not
+        OmegaConf.save(OmegaConf.create(data), run_dir / "config.yaml")
     members = member_configs(data)
     workers = cfg.train.population_workers or min(len(members), os.cpu_count() or 1)
     log.info("population of %d (seeds %s), %d at a time", len(members),
@@ -112,10 +170,17 @@ def train_population(data: dict[str, Any], run_dir: str | Path) -> dict[str, Any
                 raise RuntimeError(f"population member {tag} failed: {exc}") from exc
     winner = min(range(len(results)), key=lambda i: (results[i]["best_score"], i))
     src = Path(results[winner]["run_dir"])
-    shutil.copytree(src / "policies", run_dir / "policies", dirs_exist_ok=True)
-    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-    atomic_save(load_file(src / "checkpoints" / "best.pt"), run_dir / "checkpoints" / "best.pt")
-    summary = {"winner": winner, "winner_dir": str(src.relative_to(run_dir)),
+    mode = cfg.train.population_policy
+    if mode == "ensemble":
+        _save_ensemble([Path(r["run_dir"]) for r in results], run_dir / "policies")
+        # no single best iterate: drop one a `best` delivery into this directory left behind
+        (run_dir / "checkpoints" / "best.pt").unlink(missing_ok=True)
+    else:
+        shutil.copytree(src / "policies", run_dir / "policies", dirs_exist_ok=True)
+        (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+        atomic_save(load_file(src / "checkpoints" / "best.pt"),
+                    run_dir / "checkpoints" / "best.pt")
+    summary = {"policy": mode, "winner": winner, "winner_dir": str(src.relative_to(run_dir)),
                "members": [{**r, "run_dir": str(Path(r["run_dir"]).relative_to(run_dir))}
                            for r in results]}
     tmp = run_dir / "population.json.tmp"
@@ -124,4 +189,20 @@ def train_population(data: dict[str, Any], run_dir: str | Path) -> dict[str, Any
     for i, r in enumerate(results):
         log.info("%s %s: best score %.3f at iteration %d (%.0f s)", "*" if i == winner else " ",
                  r["member"], r["best_score"], r["best_iteration"], r["wall_s"])
+    log.info("delivered: %s", "the ensemble of all members" if mode == "ensemble"
+             else f"member {results[winner]['member']}")
     return summary
+
+
+def _save_ensemble(members: list[Path], out: Path) -> None:
+    """``policies/<group>.pt`` of every group: the ensemble of the members' delivered policies
+    (each member's ``policies/<group>.pt``, its best iterate under ``train.select_best``).
+    """
+    for path in sorted((members[0] / "policies").glob("*.pt")):
+        blobs = [load_file(m / "policies" / path.name) for m in members]
+        nets = [policy_net_from_blob(b) for b in blobs]
+        meta = dict(blobs[0].get("metadata") or {})  # config: the members share env, aircraft
+        its = [int((b.get("metadata") or {}).get("iteration", 0)) for b in blobs]
+        meta.update(iteration=max(its), member_iterations=its,
+                    members=[str(m.relative_to(out.parent)) for m in members])
+        save_policy(out / path.name, EnsemblePolicyNet(nets), meta)

@@ -8,8 +8,16 @@ from pathlib import Path
 import pytest
 import torch
 
+from cz150_marl.evaluation.policies import load_group_policy
+from cz150_marl.export import export, load_run
 from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.config import run_config_from_dict
+from cz150_marl.training.models import (
+    EnsemblePolicyNet,
+    GaussianPolicyNet,
+    load_policy,
+    save_policy,
+)
 from cz150_marl.training.population import MEMBER_SEED_STRIDE, member_configs, train_population
 from cz150_marl.training.rarl import Trainer
 
@@ -43,6 +51,7 @@ def test_member_configs_seeds_and_single_runs() -> None:
     ({"population": 0}, "train.population must be a positive integer"),
     ({"population": 2.5}, "train.population must be a positive integer"),
     ({"population_workers": -1}, "train.population_workers must be a non-negative integer"),
+    ({"population_policy": "vote"}, "train.population_policy must be one of"),
 ])
 def test_bad_population_config_is_refused(train: dict, match: str) -> None:
     data = {**TINY, "train": {**TINY["train"], **train}}
@@ -76,9 +85,45 @@ def test_population_delivers_the_best_member(tmp_path: Path) -> None:
     m0 = _tensors(load_file(pop / summary["members"][0]["run_dir"] / "checkpoints" / "best.pt"))
     weights = [k for k in s0 if "actor" in k or "critic" in k]
     assert weights and all(torch.equal(s0[k], m0[k]) for k in weights)
-    # a rerun resumes: the finished members are not retrained and the result is the same
-    again = train_population(TINY, pop)
-    assert [m["best_score"] for m in again["members"]] == scores
+    # a rerun resumes (the finished members are not retrained: the same scores, their
+    # checkpoints untouched) and here delivers the ensemble: one policy file, the mean action
+    stamps = [(pop / m["run_dir"] / "checkpoints" / "last.pt").stat().st_mtime_ns
+              for m in summary["members"]]
+    ens = train_population({**TINY, "train": {**TINY["train"], "population_policy": "ensemble"}},
+                           pop)
+    assert ens["policy"] == "ensemble" and [m["best_score"] for m in ens["members"]] == scores
+    assert [(pop / m["run_dir"] / "checkpoints" / "last.pt").stat().st_mtime_ns
+            for m in summary["members"]] == stamps
+    assert not (pop / "checkpoints" / "best.pt").exists()  # no single best iterate any more
+    policy, iteration, _ = load_group_policy(pop, "final", "aircraft")
+    assert isinstance(policy.net, EnsemblePolicyNet) and len(policy.net.members) == 2
+    members = [load_policy(pop / m["run_dir"] / "policies" / "aircraft.pt")
+               for m in summary["members"]]
+    obs = torch.randn(16, policy.net.obs_dim)
+    torch.testing.assert_close(policy(obs), (members[0](obs) + members[1](obs)) / 2)
+    assert iteration == max(m["best_iteration"] for m in summary["members"])
+    # the ONNX export takes it too, and the exported model flies it
+    run = load_run(pop)
+    torch.testing.assert_close(run.aircraft.mean(obs), policy(obs))
+    res = export(pop, out=tmp_path / "ensemble.onnx", n_parity=256, verbose=False)
+    assert res["parity"]["onnx_vs_torch/delta_cmd"] <= 1e-5
+
+
+def test_ensemble_net_saves_and_loads(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    nets = [GaussianPolicyNet(5, 3, (8, 8)) for _ in range(3)]
+    for n in nets:  # the initial output layer is nearly zero: make the members differ
+        torch.nn.init.normal_(n.mean[-1].weight)
+    ens = EnsemblePolicyNet(nets)
+    obs = torch.randn(7, 5)
+    torch.testing.assert_close(ens.mean(obs), sum(n.mean(obs) for n in nets) / 3)
+    save_policy(tmp_path / "ens.pt", ens, {"group": "aircraft"})
+    loaded = load_policy(tmp_path / "ens.pt")
+    torch.testing.assert_close(loaded(obs), ens.mean(obs))
+    with pytest.raises(ValueError, match="share obs_dim"):
+        EnsemblePolicyNet([GaussianPolicyNet(5, 3, (8, 8)), GaussianPolicyNet(5, 3, (16, 8))])
+    with pytest.raises(ValueError, match="at least one"):
+        EnsemblePolicyNet([])
 
 
 def _yaml(path: Path) -> dict:
