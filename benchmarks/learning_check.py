@@ -1,8 +1,9 @@
 """Does training learn to fly? A run from scratch, then its aircraft vs the UIC on the same trials.
 
 Trains a run with ``train.py`` (default: ``experiment=quick``, the quick recipe: stochastic
-uncertainty, filtered errors, softsign, the best of 300 iterations on validation trials; pass
-other Hydra overrides after ``--``, and then name ``experiment=quick`` too), then flies its final
+uncertainty, filtered errors, softsign, two runs side by side each delivering its best of 250
+iterations on validation trials, flown as their ensemble; pass other Hydra overrides after
+``--``, and then name ``experiment=quick`` too), then flies its final
 deterministic aircraft policy, the switched UIC baseline and the zero-action controller on the
 same ``--trials`` trials (stochastic uncertainty, full disturbances, common random numbers) and
 prints, per controller, the raw MPE and MaxPE (means over trials, each trial over the steps it
@@ -107,9 +108,9 @@ def main() -> None:
         overrides, train_s = ["(not trained here)"], float("nan")
         metrics = run_dir / "metrics.csv"
         population = run_dir / "population.json"
-        if population.exists():  # train.population: the members' wall times, side by side
+        if population.exists():  # train.population: the members side by side, all parts
             members = json.loads(population.read_text())["members"]
-            train_s = max(float(m["wall_s"]) for m in members)
+            train_s = max(float(m.get("train_s", m["wall_s"])) for m in members)
         elif metrics.exists():  # the run's own wall time: collection + updates + evaluations
             import csv
 
