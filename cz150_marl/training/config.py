@@ -130,7 +130,8 @@ class TrainConfig:
             and deliver the member whose best learning-curve score is lowest (needs
             ``select_best``; :mod:`cz150_marl.training.population`). 1: one run.
         population_workers: members trained at once, each in its own process with
-            ``num_threads`` threads; 0: as many as there are members and CPU cores.
+            ``num_threads`` threads; 0: as many as there are members and cores this process
+            may use (on SLURM: the job's ``cpus_per_task``).
         population_policy: what a population delivers: ``best`` (the member with the lowest
             best validation score) or ``ensemble`` (the mean action of every member's best
             iterate, :class:`cz150_marl.training.models.EnsemblePolicyNet`).

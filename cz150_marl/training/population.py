@@ -98,6 +98,14 @@ def _train_member(data: dict[str, Any], run_dir: str, tag: str) -> dict[str, Any
             "wall_s": round(time.perf_counter() - t0, 1), "train_s": round(_train_s(path), 1)}
 
 
+def _cpus() -> int:
+    """The cores this process may run on (a SLURM job's allocation, not the whole node's)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def _finished(run_dir: Path, n_iter: int) -> tuple[dict[str, Any], dict[str, Any]] | None:
     """(best, last metrics row) of a member whose ``checkpoints/last.pt`` is at ``n_iter`` with
     its policies saved; None when it has training left.
@@ -155,7 +163,7 @@ def train_population(data: dict[str, Any], run_dir: str | Path) -> dict[str, Any
     if not (run_dir / "config.yaml").is_file():  # train.py has written it; a direct call not
         OmegaConf.save(OmegaConf.create(data), run_dir / "config.yaml")
     members = member_configs(data)
-    workers = cfg.train.population_workers or min(len(members), os.cpu_count() or 1)
+    workers = cfg.train.population_workers or min(len(members), _cpus())
     log.info("population of %d (seeds %s), %d at a time", len(members),
              ", ".join(str(m["seed"]) for _, m in members), workers)
     # spawn: torch and the compiled graphs are not fork-safe (and torchrl selects spawn anyway)
