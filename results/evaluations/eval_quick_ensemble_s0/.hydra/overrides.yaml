@@ -1,0 +1,2 @@
+- runs=[results/runs/quick_ensemble_s0,results/runs/adversary_vs_uic]
+- baselines=[]
