@@ -105,21 +105,15 @@ def main() -> None:
                         f"hydra.run.dir={run_dir}"], cwd=REPO, check=True)
         train_s = time.perf_counter() - t0
     else:
-        overrides, train_s = ["(not trained here)"], float("nan")
-        metrics = run_dir / "metrics.csv"
+        overrides = ["(not trained here)"]
         population = run_dir / "population.json"
         if population.exists():  # train.population: the members side by side, all parts
             members = json.loads(population.read_text())["members"]
             train_s = max(float(m.get("train_s", m["wall_s"])) for m in members)
-        elif metrics.exists():  # the run's own wall time: collection + updates + evaluations
-            import csv
+        else:  # the run's own training time: collection + updates + evaluations
+            from cz150_marl.runs import train_seconds
 
-            with open(metrics, newline="") as fh:
-                rows = list(csv.DictReader(fh))
-            train_s = sum(float(v) for r in rows for k, v in r.items()
-                          if k.startswith("time/") and k.endswith(("collect_s", "update_s",
-                                                                   "eval_s"))
-                          and v not in ("", "nan"))
+            train_s = train_seconds(run_dir)
     res = evaluate(run_dir, args.trials, args.seed, uic=not args.no_uic,
                    checkpoint=args.checkpoint)
     summary = {"run_dir": str(run_dir), "overrides": overrides, "train_s": round(train_s, 1),

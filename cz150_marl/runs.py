@@ -24,7 +24,7 @@ from pathlib import Path
 
 from cz150_marl.training.config import RunConfig, run_config_from_dict
 
-__all__ = ["RunError", "load_run_config", "resolve_checkpoint"]
+__all__ = ["RunError", "load_run_config", "resolve_checkpoint", "train_seconds"]
 
 
 class RunError(ValueError):
@@ -84,3 +84,19 @@ def resolve_checkpoint(run_dir: str | Path, checkpoint: str | int | Path | None 
         if (base / p).is_file():
             return base / p
     return run / p
+
+
+def train_seconds(run_dir: str | Path) -> float:
+    """A run's training time from its ``metrics.csv``: collection, update and learning-curve
+    seconds summed over every part of the run (a resumed run counts all of them; start-up and
+    compilation are not included). NaN when the run has no metrics.
+    """
+    import csv
+
+    path = Path(run_dir) / "metrics.csv"
+    if not path.is_file():
+        return float("nan")
+    with open(path, newline="") as fh:
+        return sum(float(v) for r in csv.DictReader(fh) for k, v in r.items()
+                   if k.startswith("time/") and k.endswith(("collect_s", "update_s", "eval_s"))
+                   and v not in ("", "nan"))

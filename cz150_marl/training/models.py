@@ -68,9 +68,9 @@ class GaussianPolicyNet(nn.Module):
 
 
 class _MeanOfMembers(nn.Module):
-    def __init__(self, members: nn.ModuleList) -> None:
+    def __init__(self, members: list[GaussianPolicyNet]) -> None:
         super().__init__()
-        self.members = members
+        self.members = nn.ModuleList(members)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.stack([m.mean(obs) for m in self.members]).mean(0)
@@ -95,8 +95,11 @@ class EnsemblePolicyNet(nn.Module):
                for m in members):
             raise ValueError("ensemble members must share obs_dim, act_dim and hidden")
         self.obs_dim, self.act_dim, self.hidden = first.obs_dim, first.act_dim, first.hidden
-        self.members = nn.ModuleList(members)
-        self.mean = _MeanOfMembers(self.members)
+        self.mean = _MeanOfMembers(members)  # owns the members (each parameter saved once)
+
+    @property
+    def members(self) -> nn.ModuleList:
+        return self.mean.members
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         loc = self.mean(obs)

@@ -44,6 +44,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from cz150_marl.runs import train_seconds
 from cz150_marl.training.checkpoint import atomic_save, load_file
 from cz150_marl.training.config import run_config_from_dict
 from cz150_marl.training.models import EnsemblePolicyNet, policy_net_from_blob, save_policy
@@ -95,7 +96,7 @@ def _train_member(data: dict[str, Any], run_dir: str, tag: str) -> dict[str, Any
     return {"member": tag, "seed": cfg.seed, "run_dir": str(path),
             "best_score": float(best["score"]), "best_iteration": int(best["iteration"]),
             "final_path_error": float(row.get("rollout/aircraft/path_error_mean", "nan")),
-            "wall_s": round(time.perf_counter() - t0, 1), "train_s": round(_train_s(path), 1)}
+            "wall_s": round(time.perf_counter() - t0, 1), "train_s": round(train_seconds(path), 1)}
 
 
 def _cpus() -> int:
@@ -124,21 +125,6 @@ def _finished(run_dir: Path, n_iter: int) -> tuple[dict[str, Any], dict[str, Any
             rows = list(csv.DictReader(fh))
         row = {k: float(v) for k, v in rows[-1].items() if v not in ("", None)} if rows else {}
     return dict(blob.get("best", {"score": float("inf"), "iteration": 0})), row
-
-
-def _train_s(run_dir: Path) -> float:
-    """Collection, update and learning-curve seconds over every part of a run (metrics.csv;
-    compilation and start-up not included), so that a resumed member reports all its work.
-    """
-    import csv
-
-    path = run_dir / "metrics.csv"
-    if not path.is_file():
-        return float("nan")
-    with open(path, newline="") as fh:
-        return sum(float(v) for r in csv.DictReader(fh) for k, v in r.items()
-                   if k.startswith("time/") and k.endswith(("collect_s", "update_s", "eval_s"))
-                   and v not in ("", "nan"))
 
 
 def train_population(data: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:
