@@ -135,6 +135,13 @@ class TrainConfig:
         population_policy: what a population delivers: ``best`` (the member with the lowest
             best validation score) or ``ensemble`` (the mean action of every member's best
             iterate, :class:`cz150_marl.training.models.EnsemblePolicyNet`).
+        init_from: warm start: a training checkpoint (``.pt``) or a run directory (its
+            ``checkpoints/best.pt`` if there is one, else ``checkpoints/last.pt``) whose actor
+            and critic weights initialise those of every group both runs have (the
+            optimiser state, iteration and random streams start fresh). The networks'
+            shapes must match (the same observation layout and ``ppo.hidden``). Read only
+            when a run starts from scratch (not on resume). Empty: random initialisation
+            (docs/learning.md, section 5, "Warm-started RARL").
     """
 
     mode: str = "rarl"
@@ -155,6 +162,7 @@ class TrainConfig:
     population: int = 1
     population_workers: int = 0
     population_policy: str = "best"
+    init_from: str = ""
 
 
 @dataclass(frozen=True)

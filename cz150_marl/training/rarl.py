@@ -366,6 +366,39 @@ class Trainer:
         self._best = dict(blob.get("best", {"score": math.inf, "iteration": 0}))
         set_rng_state(blob["rng"])
 
+    def init_weights(self, source: str | Path) -> list[str]:
+        """``train.init_from``: copy the actor and critic weights of every group that both
+        this run and the checkpoint ``source`` (a ``.pt`` file or a run directory) have;
+        returns those groups. Optimiser state, iteration and random streams stay fresh.
+        """
+        path = Path(source)
+        if path.is_dir():
+            for name in ("best.pt", "last.pt"):
+                if (path / "checkpoints" / name).is_file():
+                    path = path / "checkpoints" / name
+                    break
+            else:
+                raise FileNotFoundError(f"train.init_from={source}: no checkpoints/best.pt or "
+                                        f"checkpoints/last.pt in that run directory")
+        if not path.is_file():
+            raise FileNotFoundError(f"train.init_from={source}: no such checkpoint")
+        blob = load_file(path, self.device)
+        if blob.get("version") != CHECKPOINT_VERSION or "actor" not in blob:
+            raise ValueError(f"train.init_from={source}: not a cz150_marl training checkpoint")
+        groups = [g for g in self.actor if g in blob["actor"] and g in blob["critic"]]
+        if not groups:
+            raise ValueError(f"train.init_from={source}: the checkpoint has none of this "
+                             f"run's groups {list(self.actor)}")
+        try:
+            for g in groups:
+                self.actor[g].load_state_dict(blob["actor"][g])
+                self.critic[g].load_state_dict(blob["critic"][g])
+        except RuntimeError as exc:
+            raise ValueError(f"train.init_from={source}: its networks do not fit this run's "
+                             f"(observation layout or ppo.hidden differ): {exc}") from exc
+        log.info("initialised %s from %s", ", ".join(groups), path)
+        return groups
+
     def save_policies(self) -> None:
         meta = {"config": self.cfg.to_dict(), "iteration": self.iteration}
         for g in self.env.groups:
@@ -403,6 +436,8 @@ class Trainer:
         if resume and last.exists():
             self.load_checkpoint(last)
             self._truncate_metrics()
+        elif self.cfg.train.init_from and self.iteration == 0:
+            self.init_weights(self.cfg.train.init_from)
         n_iter = self.cfg.train.n_iter
         bar, plain_every = None, 1
         if self.cfg.logging.progress:
