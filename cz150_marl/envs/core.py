@@ -75,6 +75,7 @@ __all__ = [
     "ADVERSARY_OBS_NAMES",
     "REWARD_TERMS",
     "INFO_KEYS",
+    "END_CAUSES",
     "info_from_out",
 ]
 
@@ -92,6 +93,11 @@ INFO_KEYS: dict[str, tuple[int, ...]] = {
     "cmd": (4,),
     "saturated": (4,),
 }
+
+#: Why an episode ended early (``out["end_cause"]`` of a step: 0 while it flies, else 1 + the
+#: index of the first limit it broke, in this order; docs/modelling.md, "Reset and termination").
+END_CAUSES = ("nonfinite", "path_error", "airspeed_low", "airspeed_high", "roll", "pitch")
+
 
 def info_from_out(out: Mapping[str, torch.Tensor], dtype: torch.dtype,
                   keys: Sequence[str] = tuple(INFO_KEYS)) -> dict[str, torch.Tensor]:
@@ -531,8 +537,10 @@ class GameCore:
         Returns:
             (state at k+1, out) with ``out``: ``aircraft`` / ``adversary`` observations,
             ``reward`` (B,) aircraft reward (adversary: its negative), ``terminated``,
-            ``truncated`` (B,) bool, ``path_error`` (B,) [m], ``reward_<term>`` (B,) for each
-            of ``REWARD_TERMS``, ``delta_c`` (B, 6), ``cmd`` (B, 4), ``saturated`` (B, 4).
+            ``truncated`` (B,) bool, ``end_cause`` (B,) long (0, or 1 + the index in
+            :data:`END_CAUSES` of the first limit broken), ``path_error`` (B,) [m],
+            ``reward_<term>`` (B,) for each of ``REWARD_TERMS``, ``delta_c`` (B, 6), ``cmd``
+            (B, 4), ``saturated`` (B, 4).
         """
         dt = self.cfg.dt
         x = state["x"]
@@ -588,14 +596,17 @@ class GameCore:
         tc = self.cfg.termination
         euler = x_next[:, S.EULER]
         finite = torch.isfinite(x_next).all(-1) & torch.isfinite(obs["path_error"])
-        terminated = (
-            ~finite
-            | (obs["path_error"] > tc.max_path_error)
-            | (airspeed < self._min_airspeed)
-            | (airspeed > tc.max_airspeed)
-            | (euler[:, 0].abs() > self._max_roll)
-            | (euler[:, 1].abs() > self._max_pitch)
-        )
+        broken = torch.stack((  # END_CAUSES order
+            ~finite,
+            obs["path_error"] > tc.max_path_error,
+            airspeed < self._min_airspeed,
+            airspeed > tc.max_airspeed,
+            euler[:, 0].abs() > self._max_roll,
+            euler[:, 1].abs() > self._max_pitch,
+        ), dim=-1)
+        terminated = broken.any(-1)
+        # 1 + the first broken limit, 0 for none (argmax of a bool row: its first True)
+        end_cause = torch.where(terminated, broken.to(torch.uint8).argmax(-1) + 1, 0)
         truncated = (t_next >= self.n_steps[state["pattern"]]) & ~terminated
         terms["termination"] = -rc.termination_penalty * terminated.to(x_next.dtype)
         reward = sum(terms.values())
@@ -604,6 +615,7 @@ class GameCore:
             "path_error": torch.nan_to_num(obs["path_error"], 1e6, 1e6, 1e6),
             "reward": reward,
             "terminated": terminated,
+            "end_cause": end_cause,
             "truncated": truncated,
             "delta_c": delta_c,
             "cmd": cmd,

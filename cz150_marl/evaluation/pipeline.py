@@ -6,7 +6,7 @@ Output directory layout::
     trials.csv                raw results, one row per controller x condition x trial
     controllers.csv           the controllers (method, N_iter, seed, run dir, weights file)
     evaluation.json           config, adversary used, timings, warnings, file list
-    tables/{per_policy,per_method,rl_vs_uic}.{csv,md,tex}
+    tables/{per_policy,per_method,failure_causes,rl_vs_uic}.{csv,md,tex}
     figures/distributions_<condition>.png, rl_vs_uic.png,
             example_states.png, example_delta_c.png
     example_episode.npz       histories of the example episode (per controller)
@@ -40,6 +40,7 @@ from cz150_marl.evaluation.policies import (
     unique_names,
 )
 from cz150_marl.evaluation.tables import (
+    failure_causes_table,
     per_method_table,
     per_policy_table,
     rl_vs_uic_table,
@@ -60,7 +61,7 @@ __all__ = ["evaluate", "TRIAL_COLUMNS", "collect_controllers"]
 TRIAL_COLUMNS = ("controller", "method", "group", "kind", "n_iter", "run_seed", "condition",
                  "adversary", "trial", "trial_seed", "pattern", "kappa", "gamma", "wind_n",
                  "wind_e", "wind_d", "wind_speed", "wind_heading_deg", "delay",
-                 "nominal_steps", *METRIC_COLUMNS)
+                 "nominal_steps", *METRIC_COLUMNS, "end")
 
 
 def _env_diff(a: Any, b: Any) -> list[str]:
@@ -241,6 +242,7 @@ def evaluate(cfg: EvalConfig, out_dir: str | Path) -> dict[str, Any]:
     files = []
     tables = [per_policy_table(rows, cfg.conditions, adv_note),
               per_method_table(rows, cfg.conditions, adv_note),
+              failure_causes_table(rows, cfg.conditions, adv_note),
               rl_vs_uic_table(rows, cfg.conditions, adv_note)]
     for t in tables:
         files += t.write(out / "tables")

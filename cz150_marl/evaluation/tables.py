@@ -27,16 +27,17 @@ from typing import Any
 
 import numpy as np
 
+from cz150_marl.envs.core import END_CAUSES
 from cz150_marl.evaluation.metrics import CHANNELS
 
 __all__ = ["Column", "Table", "write_trials", "read_trials", "per_policy_table",
-           "per_method_table", "rl_vs_uic_table", "read_csv_table", "read_markdown_table",
-           "stats"]
+           "per_method_table", "failure_causes_table", "rl_vs_uic_table", "read_csv_table",
+           "read_markdown_table", "stats"]
 
 #: Raw-results columns that are not floats.
 _INT_COLS = {"trial", "trial_seed", "pattern", "delay", "nominal_steps", "steps", "failed"}
 _STR_COLS = {"controller", "method", "group", "kind", "condition", "adversary", "run_dir",
-             "n_iter", "run_seed"}
+             "n_iter", "run_seed", "end"}
 
 
 @dataclass
@@ -260,6 +261,34 @@ def per_method_table(rows: Sequence[dict[str, Any]], conditions: Sequence[str],
         row["failure_rate"] = _mean(rs, "failed")
         for c in CHANNELS:
             row[f"sat_{c}"] = _mean(rs, f"sat_{c}")
+        t.rows.append(row)
+    return t
+
+
+def failure_causes_table(rows: Sequence[dict[str, Any]], conditions: Sequence[str],
+                         notes: Sequence[str] = ()) -> Table:
+    """Why trials ended early, per method group and condition: the share of its trials that
+    ended at each limit (the trial's ``end``; the first limit broken counts) and the mean step
+    of those ends as a share of the nominal episode.
+    """
+    cols = [Column("group", "Method", "s"), Column("condition", "Condition", "s"),
+            Column("trials", "Trials", "d"), Column("failure_rate", "Failed", "%")]
+    cols += [Column(f"end_{c}", c.replace("_", " "), "%") for c in END_CAUSES]
+    cols += [Column("end_at", "Ended at (share of episode)", "%")]
+    t = Table("failure_causes", "Why trials ended early (share of all trials)", cols,
+              notes=list(notes))
+    gorder, corder = _group_order(rows), {c: i for i, c in enumerate(conditions)}
+    groups = _group(rows, ("group", "condition"))
+    for (g, cond), rs in sorted(groups.items(), key=lambda kv: (gorder[kv[0][0]],
+                                                                 corder.get(kv[0][1], 99))):
+        ends = [r.get("end", "") for r in rs]
+        failed = [r for r in rs if int(r["failed"])]
+        row: dict[str, Any] = {"group": g, "condition": cond, "trials": len(rs),
+                               "failure_rate": len(failed) / len(rs)}
+        for c in END_CAUSES:
+            row[f"end_{c}"] = sum(e == c for e in ends) / len(rs)
+        row["end_at"] = (float(np.mean([int(r["steps"]) / max(int(r["nominal_steps"]), 1)
+                                        for r in failed])) if failed else math.nan)
         t.rows.append(row)
     return t
 

@@ -32,7 +32,7 @@ import torch
 from cz150_marl.aircraft import AircraftParams
 from cz150_marl.envs.channels import TRACKING_NAMES
 from cz150_marl.envs.config import TRAINING_FIELDS, EnvConfig
-from cz150_marl.envs.core import GameCore
+from cz150_marl.envs.core import END_CAUSES, GameCore
 from cz150_marl.envs.policy import call_policy, reset_policy
 from cz150_marl.evaluation.metrics import METRIC_COLUMNS, TrialAccumulator
 
@@ -43,6 +43,8 @@ __all__ = ["CONDITIONS", "make_core", "AdversaryView", "trial_seeds", "trial_pat
 #: Evaluation conditions = env uncertainty modes (docs/modelling.md, "Coefficient process").
 CONDITIONS = ("stochastic", "adversarial", "none")
 _OBS_KEYS = ("aircraft", "adversary", "tracking_error", "cmd_ref", "kappa", "gamma")
+#: a trial's ``end``: "none" (it flew its whole episode) or the limit that ended it
+_END_NAMES = np.array(("none", *END_CAUSES))
 
 
 def make_core(env: EnvConfig, condition: str, aircraft: AircraftParams | None = None,
@@ -139,8 +141,10 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
         on_done: called with the number of trials finished at each step (progress bars).
 
     Returns:
-        dict of (n,) numpy arrays: ``trial``, ``seed``, the :func:`exogenous` columns and the
-        :data:`~cz150_marl.evaluation.metrics.METRIC_COLUMNS`, in trial order.
+        dict of (n,) numpy arrays: ``trial``, ``seed``, the :func:`exogenous` columns, the
+        :data:`~cz150_marl.evaluation.metrics.METRIC_COLUMNS` and ``end`` (why the trial
+        ended: ``none`` for a whole episode, else the first limit it broke, one of
+        :data:`~cz150_marl.envs.core.END_CAUSES`), in trial order.
 
     """
     dev, dtype = core.device, core.dtype
@@ -187,6 +191,7 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
                 fin = (done & live).nonzero().squeeze(-1)
                 if fin.numel():
                     res = acc.result(fin, out["terminated"][fin])
+                    res["end"] = _END_NAMES[out["end_cause"][fin].long().cpu().numpy()]
                     rows = slot_trial[fin].cpu().numpy()
                     for k, v in res.items():
                         if k not in cols:
@@ -210,7 +215,7 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
                 _reset(adversary, mask)
             state, obs = new, {k: out[k] for k in _OBS_KEYS}
     result = {"trial": np.arange(n), "seed": seeds.cpu().numpy(), **exogenous(core, init)}
-    result.update({k: cols[k] for k in METRIC_COLUMNS})
+    result.update({k: cols[k] for k in (*METRIC_COLUMNS, "end")})
     return result
 
 

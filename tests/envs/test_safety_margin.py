@@ -38,3 +38,25 @@ def test_margin_ends_training_episodes_inside_the_limits() -> None:
                 {"airspeed_margin": -0.5}, {"airspeed_margin": 32.0}):
         with pytest.raises(ValueError, match="env.attitude_margin_deg|env.airspeed_margin"):
             EnvConfig(**bad)
+
+
+def test_end_cause_names_the_first_limit_broken() -> None:
+    """out["end_cause"]: 0 while flying, else 1 + the END_CAUSES index of the limit broken
+    (the first in that order when several are)."""
+    from cz150_marl.envs.core import END_CAUSES
+
+    core = GameCore(EnvConfig.quiet())
+    st = core.initial_state(torch.arange(6), torch.zeros(6, dtype=torch.long))
+    x = st["x"].clone()
+    x[1, S.EULER.start] = math.radians(95.0)              # roll
+    x[2, S.EULER.start + 1] = math.radians(70.0)          # pitch
+    x[3, S.VEL] *= 5.0 / x[3, S.VEL].norm()               # airspeed below 8 m/s
+    x[4, S.POS.start + 2] -= 80.0                         # 80 m above the path
+    x[5, S.EULER.start] = math.radians(95.0)              # roll and pitch: roll comes first
+    x[5, S.EULER.start + 1] = math.radians(70.0)
+    st["x"] = x
+    _, out = core.step_eager(st, torch.zeros(6, 4))
+    names = ("none", *END_CAUSES)
+    got = [names[int(c)] for c in out["end_cause"]]
+    assert got == ["none", "roll", "pitch", "airspeed_low", "path_error", "roll"]
+    assert (out["end_cause"] > 0).tolist() == out["terminated"].tolist()

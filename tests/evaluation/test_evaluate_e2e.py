@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from _eval_utils import run_script
 
+from cz150_marl.envs.core import END_CAUSES
 from cz150_marl.evaluation.tables import (
     read_csv_table,
     read_markdown_table,
@@ -18,7 +19,7 @@ from cz150_marl.evaluation.tables import (
 pytestmark = pytest.mark.slow  # subprocess runs / compiles: pytest -m 'not slow' skips
 
 N = 5
-TABLES = ("per_policy", "per_method", "rl_vs_uic")
+TABLES = ("per_policy", "per_method", "failure_causes", "rl_vs_uic")
 FIGURES = ("distributions_stochastic.png", "distributions_adversarial.png", "rl_vs_uic.png",
            "example_states.png", "example_delta_c.png")
 
@@ -119,6 +120,26 @@ def test_tables_parse_back_to_raw_numbers(evaluation):
             rs = sel(cond=cond, group=t["group"])
             assert float(t[f"{cond}_mpe"]) == pytest.approx(np.mean([r["mpe"] for r in rs]))
     assert "UIC baseline not evaluated" in (evaluation / "tables" / "rl_vs_uic.md").read_text()
+
+
+def test_trials_say_why_they_ended_and_the_causes_table_counts_them(evaluation):
+    rows = read_trials(evaluation / "trials.csv")
+    for r in rows:
+        assert r["end"] in ("none", *END_CAUSES)
+        assert (r["end"] != "none") == bool(r["failed"]), r
+    assert any(r["failed"] for r in rows)  # the zero-action controller fails its trials
+    fc = read_csv_table(evaluation / "tables" / "failure_causes.csv")
+    assert len(fc) == 4
+    for t in fc:
+        rs = [r for r in rows if r["group"] == t["group"] and r["condition"] == t["condition"]]
+        shares = [float(t[f"end_{c}"]) for c in END_CAUSES]
+        for c, share in zip(END_CAUSES, shares, strict=True):
+            assert share == pytest.approx(np.mean([r["end"] == c for r in rs]))
+        assert sum(shares) == pytest.approx(float(t["failure_rate"]))
+        failed = [r for r in rs if r["failed"]]
+        if failed:
+            assert float(t["end_at"]) == pytest.approx(
+                np.mean([r["steps"] / r["nominal_steps"] for r in failed]))
 
 
 def test_record_names_the_adversary(evaluation, smoke_run):
