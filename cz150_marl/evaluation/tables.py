@@ -236,6 +236,16 @@ def _group_order(rows: Sequence[dict[str, Any]]) -> dict[str, int]:
     return order
 
 
+def _method_groups(rows: Sequence[dict[str, Any]], conditions: Sequence[str]
+                   ) -> list[tuple[tuple[Any, Any], list[dict]]]:
+    """The rows grouped by (method group, condition): groups in first-seen order, conditions
+    in the order given.
+    """
+    gorder, corder = _group_order(rows), {c: i for i, c in enumerate(conditions)}
+    return sorted(_group(rows, ("group", "condition")).items(),
+                  key=lambda kv: (gorder[kv[0][0]], corder.get(kv[0][1], 99)))
+
+
 def per_method_table(rows: Sequence[dict[str, Any]], conditions: Sequence[str],
                      notes: Sequence[str] = ()) -> Table:
     """Per method group (method, N_iter) and condition, pooled over seeds and trials."""
@@ -248,10 +258,7 @@ def per_method_table(rows: Sequence[dict[str, Any]], conditions: Sequence[str],
     cols += [Column(f"sat_{c}", f"Sat {c}", "%") for c in CHANNELS]
     t = Table("per_method", "Aggregate metrics per method (pooled over seeds)", cols,
               notes=list(notes))
-    gorder, corder = _group_order(rows), {c: i for i, c in enumerate(conditions)}
-    groups = _group(rows, ("group", "condition"))
-    for (g, cond), rs in sorted(groups.items(), key=lambda kv: (gorder[kv[0][0]],
-                                                                 corder.get(kv[0][1], 99))):
+    for (g, cond), rs in _method_groups(rows, conditions):
         row: dict[str, Any] = {"group": g, "condition": cond,
                                "policies": len({r["controller"] for r in rs}), "trials": len(rs)}
         for m in ("mpe", "maxpe"):
@@ -277,10 +284,7 @@ def failure_causes_table(rows: Sequence[dict[str, Any]], conditions: Sequence[st
     cols += [Column("end_at", "Ended at (share of episode)", "%")]
     t = Table("failure_causes", "Why trials ended early (share of all trials)", cols,
               notes=list(notes))
-    gorder, corder = _group_order(rows), {c: i for i, c in enumerate(conditions)}
-    groups = _group(rows, ("group", "condition"))
-    for (g, cond), rs in sorted(groups.items(), key=lambda kv: (gorder[kv[0][0]],
-                                                                 corder.get(kv[0][1], 99))):
+    for (g, cond), rs in _method_groups(rows, conditions):
         ends = [r.get("end", "") for r in rs]
         failed = [r for r in rs if int(r["failed"])]
         row: dict[str, Any] = {"group": g, "condition": cond, "trials": len(rs),

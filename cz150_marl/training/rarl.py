@@ -345,11 +345,15 @@ class Trainer:
             atomic_save(blob, self.ckpt_dir / f"iter_{self.iteration:04d}.pt")
         return path
 
-    def load_checkpoint(self, path: str | Path) -> None:
+    def _read_checkpoint(self, path: str | Path) -> dict[str, Any]:
         blob = load_file(path, self.device)
         if blob.get("version") != CHECKPOINT_VERSION or "actor" not in blob:
             raise ValueError(f"{path}: not a cz150_marl training checkpoint "
                              f"(version {blob.get('version')!r})")
+        return blob
+
+    def load_checkpoint(self, path: str | Path) -> None:
+        blob = self._read_checkpoint(path)
         try:
             for g, m in self.actor.items():
                 m.load_state_dict(blob["actor"][g])
@@ -382,9 +386,7 @@ class Trainer:
                                         f"checkpoints/last.pt in that run directory")
         if not path.is_file():
             raise FileNotFoundError(f"train.init_from={source}: no such checkpoint")
-        blob = load_file(path, self.device)
-        if blob.get("version") != CHECKPOINT_VERSION or "actor" not in blob:
-            raise ValueError(f"train.init_from={source}: not a cz150_marl training checkpoint")
+        blob = self._read_checkpoint(path)
         groups = [g for g in self.actor if g in blob["actor"] and g in blob["critic"]]
         if not groups:
             raise ValueError(f"train.init_from={source}: the checkpoint has none of this "
