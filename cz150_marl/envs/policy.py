@@ -21,7 +21,7 @@ from typing import Any, Protocol, runtime_checkable
 import torch
 
 __all__ = ["FixedPolicy", "ContextPolicy", "UnclippedPolicy", "ResettablePolicy",
-           "call_policy", "clips_action", "reset_policy", "wants_context"]
+           "BlockPolicy", "call_policy", "clips_action", "reset_policy", "wants_context"]
 
 
 @runtime_checkable
@@ -79,3 +79,43 @@ def reset_policy(policy: object, mask: torch.Tensor) -> None:
     """``policy.reset(mask)`` for a :class:`ResettablePolicy`; nothing for None or others."""
     if isinstance(policy, ResettablePolicy):
         policy.reset(mask)
+
+
+class BlockPolicy:
+    """Several plain fixed policies over one batch, each driving its own block of envs.
+
+    Env ``i < active`` is driven by policy ``i * len(policies) // active`` (equal contiguous
+    blocks over the first ``active`` envs); envs from ``active`` on by the last policy (the
+    trainer masks the adversary out there, ``train.adversary_share``). Every policy is
+    evaluated on the whole batch and the rows picked, which for small MLPs costs less than
+    splitting the batch.
+
+    Args:
+        policies: plain :class:`FixedPolicy` objects (no context, no internal state).
+        num_envs: batch size B every call must have.
+        active: envs shared out among the policies (default ``num_envs``).
+    """
+
+    def __init__(self, policies: list[FixedPolicy], num_envs: int,
+                 active: int | None = None) -> None:
+        if not policies:
+            raise ValueError("BlockPolicy needs at least one policy")
+        active = int(num_envs if active is None else active)
+        if not 1 <= active <= num_envs:
+            raise ValueError(f"active must be in [1, {num_envs}], got {active}")
+        for p in policies:
+            if wants_context(p) or isinstance(p, ResettablePolicy):
+                raise ValueError("BlockPolicy takes plain policies only (no context, no state)")
+        self.policies = list(policies)
+        self.num_envs = int(num_envs)
+        idx = torch.arange(self.num_envs) * len(self.policies) // active
+        #: (B,) index of the policy driving each env
+        self.index = idx.clamp(max=len(self.policies) - 1)
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        if obs.shape[0] != self.num_envs:
+            raise ValueError(f"BlockPolicy was built for {self.num_envs} envs, got a batch of "
+                             f"{obs.shape[0]}")
+        acts = torch.stack([torch.as_tensor(p(obs)) for p in self.policies])  # (P, B, A)
+        idx = self.index.to(acts.device).view(1, -1, 1).expand(1, *acts.shape[1:])
+        return acts.gather(0, idx).squeeze(0)

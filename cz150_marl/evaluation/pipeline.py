@@ -118,6 +118,10 @@ def collect_controllers(cfg: EvalConfig, device: torch.device
         if mode == "adversary_vs_uic":
             adversary_runs.append(r)
             continue
+        if mode == "adversary_vs_policy":  # no aircraft; never the evaluation adversary
+            notes.append(f"{r}: an adversary_vs_policy run (no aircraft to evaluate; the "
+                         "adversarial condition uses an adversary trained against UIC) skipped")
+            continue
         c = controller_from_run(r, cfg.checkpoint, device)
         diff = _env_diff(c.info["env"], cfg.env)
         if diff:

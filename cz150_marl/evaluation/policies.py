@@ -40,7 +40,10 @@ __all__ = ["Controller", "ZeroPolicy", "METHOD_LABELS", "is_run_dir", "discover_
 
 #: Display name of each training mode / baseline.
 METHOD_LABELS = {"rarl": "Adversarial", "stochastic": "Stochastic",
-                 "adversary_vs_uic": "Adversary vs UIC", "uic": "UIC", "zero": "Zero"}
+                 "aircraft_vs_adversaries": "Frozen adversaries",
+                 "adversary_vs_uic": "Adversary vs UIC",
+                 "adversary_vs_policy": "Adversary vs policy",
+                 "uic": "UIC", "zero": "Zero"}
 
 
 class ZeroPolicy:

@@ -22,10 +22,14 @@ __all__ = ["PPOConfig", "TrainConfig", "LoggingConfig", "RunConfig", "run_config
 
 #: Training modes: which agents learn and under which uncertainty.
 TRAIN_MODES = {
-    # mode: (env uncertainty, trained groups in update order, fixed aircraft)
+    # mode: (env uncertainty, trained groups in update order,
+    #        (fixed group, where its policy comes from) or None)
     "rarl": ("adversarial", ("aircraft", "adversary"), None),
     "stochastic": ("stochastic", ("aircraft",), None),
-    "adversary_vs_uic": ("adversarial", ("adversary",), "uic"),
+    "adversary_vs_uic": ("adversarial", ("adversary",), ("aircraft", "uic")),
+    # best responses (docs/training.md, "Training against frozen opponents")
+    "adversary_vs_policy": ("adversarial", ("adversary",), ("aircraft", "opponents")),
+    "aircraft_vs_adversaries": ("adversarial", ("aircraft",), ("adversary", "opponents")),
 }
 
 
@@ -90,8 +94,11 @@ class TrainConfig:
     """Schedule and runtime of a run.
 
     Attributes:
-        mode: ``rarl`` (Algorithm 1), ``stochastic`` (aircraft only, stochastic Delta_C) or
-            ``adversary_vs_uic`` (an adversary trained against the fixed UIC baseline).
+        mode: ``rarl`` (Algorithm 1), ``stochastic`` (aircraft only, stochastic Delta_C),
+            ``adversary_vs_uic`` (an adversary trained against the fixed UIC baseline),
+            ``adversary_vs_policy`` (an adversary trained against the frozen aircraft policy
+            of ``opponents[0]``) or ``aircraft_vs_adversaries`` (the aircraft trained against
+            the frozen adversaries of ``opponents``).
         n_iter: RARL iterations N_iter. n_envs: parallel envs.
         device: torch device. compile_env: compile the simulator step. compile_update: compile
             the PPO update step. compile_policy: compile the collector's policy
@@ -99,11 +106,19 @@ class TrainConfig:
             iterations (``checkpoints/last.pt`` is rewritten after every phase).
         uic_controllers: path of the UIC controller set (``adversary_vs_uic``); empty = the
             shipped one.
-        adversary_share: ``rarl`` only: share of the envs in which the adversary acts while
-            the aircraft collects its samples (the first round(share * n_envs) envs; the
-            others draw Delta_C as the stochastic mode does). 1.0 is Algorithm 1; below 1 the
-            aircraft learns from a mixture of adversarial and stochastic uncertainty
-            (docs/learning.md). The adversary's own phase always faces it everywhere.
+        adversary_share: ``rarl`` and ``aircraft_vs_adversaries``: share of the envs in
+            which the adversary acts while the aircraft collects its samples (the first
+            round(share * n_envs) envs; the others draw Delta_C as the stochastic mode does).
+            1.0 is Algorithm 1; below 1 the aircraft learns from a mixture of adversarial and
+            stochastic uncertainty (docs/learning.md). The adversary's own phase always
+            faces it everywhere.
+        opponents: ``adversary_vs_policy`` and ``aircraft_vs_adversaries`` only: runs whose
+            frozen policies play the group that does not learn, each a run directory (its
+            final policy) or a checkpoint file (``.../checkpoints/iter_0200.pt``).
+            ``adversary_vs_policy`` takes exactly one and plays its aircraft;
+            ``aircraft_vs_adversaries`` plays the adversaries of all of them, each in an
+            equal block of the adversary's envs (docs/training.md, "Training against
+            frozen opponents"). Their observation layouts must be this run's.
         eval_every: every this many iterations (and at the end) fly the deterministic
             aircraft policy on ``eval_trials`` fixed trials (stochastic uncertainty, full
             disturbances, patterns cycled) and log ``eval/mpe``, ``eval/maxpe``,
@@ -163,6 +178,7 @@ class TrainConfig:
     population_workers: int = 0
     population_policy: str = "best"
     init_from: str = ""
+    opponents: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -203,9 +219,22 @@ class RunConfig:
                 raise ValueError(f"{key} must be a non-negative integer, got {value!r}")
         if not 0.0 < t.adversary_share <= 1.0:
             raise ValueError(f"train.adversary_share must be in (0, 1], got {t.adversary_share!r}")
-        if t.select_best and (t.eval_every < 1 or t.mode == "adversary_vs_uic"):
+        if t.select_best and (t.eval_every < 1 or "aircraft" not in TRAIN_MODES[t.mode][1]):
             raise ValueError("train.select_best needs the learning curve (train.eval_every > 0) "
-                             "and a trained aircraft (not adversary_vs_uic)")
+                             f"and a trained aircraft (not {t.mode})")
+        fixed = TRAIN_MODES[t.mode][2]
+        if fixed is not None and fixed[1] == "opponents":
+            if not t.opponents:
+                raise ValueError(f"train.mode={t.mode} needs train.opponents: the run(s) whose "
+                                 f"frozen {fixed[0]} it trains against")
+            if t.mode == "adversary_vs_policy" and len(t.opponents) != 1:
+                raise ValueError("train.mode=adversary_vs_policy trains against one aircraft: "
+                                 f"give one train.opponents entry, got {len(t.opponents)}")
+        elif t.opponents:
+            raise ValueError(f"train.opponents is read by the adversary_vs_policy and "
+                             f"aircraft_vs_adversaries modes only, not {t.mode}")
+        if not all(isinstance(o, str) and o for o in t.opponents):
+            raise ValueError(f"train.opponents must be non-empty paths, got {t.opponents!r}")
         if t.population_policy not in POPULATION_POLICIES:
             raise ValueError(f"train.population_policy must be one of {POPULATION_POLICIES}, "
                              f"got {t.population_policy!r}")
@@ -254,7 +283,8 @@ class RunConfig:
         return TRAIN_MODES[self.train.mode][1]
 
     @property
-    def fixed_aircraft(self) -> str | None:
+    def fixed_opponent(self) -> tuple[str, str] | None:
+        """(group that does not learn, ``uic`` or ``opponents``), or None (all groups learn)."""
         return TRAIN_MODES[self.train.mode][2]
 
     @property

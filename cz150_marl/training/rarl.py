@@ -86,14 +86,15 @@ class Trainer:
     Args:
         cfg: the run configuration.
         run_dir: output directory (created).
-        fixed_aircraft: policy for a fixed aircraft (``adversary_vs_uic``); built from the
-            shipped UIC controllers when None.
+        fixed_policy: policy of the group that does not learn (``adversary_vs_uic``,
+            ``adversary_vs_policy``, ``aircraft_vs_adversaries``); built from the shipped UIC
+            controllers or from ``train.opponents`` when None.
         plain_progress: report progress as a log line every ~5 % of the run instead of a
             tqdm bar even on a terminal (``logging.progress``; the members of a population,
             :mod:`cz150_marl.training.population`, share one terminal).
     """
 
-    def __init__(self, cfg: RunConfig, run_dir: str | Path, fixed_aircraft: Any = None,
+    def __init__(self, cfg: RunConfig, run_dir: str | Path, fixed_policy: Any = None,
                  plain_progress: bool = False) -> None:
         self.cfg = cfg
         self.plain_progress = plain_progress
@@ -106,14 +107,17 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         self.groups = cfg.trained_groups
         opponents = {}
-        if cfg.fixed_aircraft is not None:
-            if fixed_aircraft is None:
+        if cfg.fixed_opponent is not None:
+            group, source = cfg.fixed_opponent
+            if fixed_policy is None and source == "uic":
                 from cz150_marl.baselines.uic import load_uic_policy
 
-                fixed_aircraft = load_uic_policy(cfg.train.uic_controllers or None,
-                                                 num_envs=cfg.train.n_envs, config=cfg.env,
-                                                 aircraft=cfg.aircraft, device=self.device)
-            opponents["aircraft"] = fixed_aircraft
+                fixed_policy = load_uic_policy(cfg.train.uic_controllers or None,
+                                               num_envs=cfg.train.n_envs, config=cfg.env,
+                                               aircraft=cfg.aircraft, device=self.device)
+            elif fixed_policy is None:
+                fixed_policy = self._load_opponents(group)
+            opponents[group] = fixed_policy
         self.opponents = opponents
         self.iteration, self.phase = 0, 0
         self.env = self._make_env(_env_seed(cfg.seed, 0))
@@ -162,6 +166,43 @@ class Trainer:
                                opponents=self.opponents, compile_core=cfg.train.compile_env,
                                seed=seed, info_keys=("path_error",))
 
+    def _adversary_envs(self) -> int:
+        """Envs in which the adversary acts in the aircraft's phase (``train.adversary_share``)."""
+        n = self.cfg.train.n_envs
+        return n if self.cfg.train.adversary_share >= 1.0 else max(
+            1, round(self.cfg.train.adversary_share * n))
+
+    def _load_opponents(self, group: str) -> Any:
+        """The frozen ``group`` policy of ``train.opponents`` (several: a :class:`BlockPolicy`
+        over the adversary's envs); each must observe what this run's env gives ``group``.
+        """
+        from cz150_marl.envs.core import GameCore
+        from cz150_marl.envs.policy import BlockPolicy
+        from cz150_marl.evaluation.policies import load_group_policy
+
+        want = GameCore(self.cfg.env, self.cfg.aircraft).obs_dim[group]
+        policies = []
+        for spec in self.cfg.train.opponents:
+            path = Path(spec)
+            if path.is_file():  # a checkpoint or policy file inside a run directory
+                run, ckpt = path.parent.parent, str(path)
+            elif path.is_dir():
+                run, ckpt = path, "final"
+            else:
+                raise FileNotFoundError(f"train.opponents: {spec} is neither a run directory "
+                                        "nor a checkpoint file")
+            pol, it, used = load_group_policy(run, ckpt, group, self.device)
+            got = pol.net.obs_dim
+            if got != want:
+                raise ValueError(f"train.opponents: the {group} of {used} observes {got} "
+                                 f"channels, this run's env gives it {want} (use that run's "
+                                 "env settings)")
+            log.info("frozen %s: %s (iteration %d)", group, used, it)
+            policies.append(pol)
+        if len(policies) == 1:
+            return policies[0]
+        return BlockPolicy(policies, self.cfg.train.n_envs, self._adversary_envs())
+
     def _start_collector(self) -> None:
         """(Re)build the collector; the env is re-seeded from the current iteration."""
         if self._collector is not None:
@@ -181,15 +222,16 @@ class Trainer:
         self._episode_return.zero_()
 
     def _set_adversary_mask(self, g: str) -> None:
-        """``train.adversary_share`` < 1: in the aircraft's phase of ``rarl`` only the first
-        round(share * n_envs) envs face the adversary, the rest stochastic Delta_C.
+        """``train.adversary_share`` < 1: in the aircraft's phase of ``rarl`` and
+        ``aircraft_vs_adversaries`` only the first round(share * n_envs) envs face the
+        adversary, the rest stochastic Delta_C.
         """
-        share = self.cfg.train.adversary_share
-        if self.cfg.train.mode != "rarl" or share >= 1.0:
+        if (self.cfg.train.mode not in ("rarl", "aircraft_vs_adversaries")
+                or self.cfg.train.adversary_share >= 1.0):
             return
         if g == "aircraft":
             n = self.cfg.train.n_envs
-            k = max(1, round(share * n))
+            k = self._adversary_envs()
             self.env.set_adversary_mask(torch.arange(n, device=self.device) < k)
         else:
             self.env.set_adversary_mask(None)

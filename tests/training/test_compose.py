@@ -106,6 +106,9 @@ def test_experiment_paper_values(compose_conf):
 def test_train_modes_share_the_train_base(compose_conf):
     for mode in ("rarl", "stochastic", "adversary_vs_uic"):
         assert run_config(compose_conf, f"train={mode}").train == TrainConfig(mode=mode)
+    for mode in ("adversary_vs_policy", "aircraft_vs_adversaries"):  # they need opponents
+        cfg = run_config(compose_conf, f"train={mode}", "train.opponents=[runs/a]")
+        assert cfg.train == TrainConfig(mode=mode, opponents=("runs/a",))
 
 
 def test_yaml_files_hold_no_copy_of_the_defaults():
@@ -113,7 +116,8 @@ def test_yaml_files_hold_no_copy_of_the_defaults():
     for path in ("aircraft/cz150.yaml", "env/default.yaml", "ppo/default.yaml",
                  "logging/default.yaml"):
         assert yaml.safe_load((CONF / path).read_text()) == {"defaults": ["base", "_self_"]}, path
-    for mode in ("rarl", "stochastic", "adversary_vs_uic"):
+    for mode in ("rarl", "stochastic", "adversary_vs_uic", "adversary_vs_policy",
+                 "aircraft_vs_adversaries"):
         data = yaml.safe_load((CONF / "train" / f"{mode}.yaml").read_text())
         assert data == {"defaults": ["base", "_self_"], "mode": mode}
     paper = yaml.safe_load((CONF / "ppo" / "paper.yaml").read_text())
