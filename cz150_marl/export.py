@@ -122,6 +122,11 @@ OPSET = 18
 NEWTON_STEPS = 8
 _DEG = math.pi / 180.0
 _CH = ("dE", "dA", "dR", "dT")
+#: env.integral_mode: (what the channel is, its update) for the sidecar
+_ERROR_FILTER = {
+    "filter": ("filtered measured error", "m_(k+1) = m_k + dt / tau * (e_(k+1) - m_k)"),
+    "leaky": ("leaky integral of the measured error", "m_(k+1) = m_k + dt * (e_(k+1) - m_k / tau)"),
+}
 _CMD_UNITS = ("rad", "rad", "rad", "rev/s")
 _PWM_UNITS = ("us (centred)", "us (centred)", "us (centred)", "normalised [0, 1]")
 
@@ -648,11 +653,12 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         desc += ["GPS ground velocity minus V_r * path tangent, along the reference course",
                  "the same, cross-track (positive right): the cross-track drift rate",
                  "the same, down"]
+    mode = core.cfg.integral_mode
+    what, update = _ERROR_FILTER[mode]
     for i in core.integral_index:
-        units.append(TRACKING_UNITS[i])
-        desc.append(f"filtered measured error {TRACKING_NAMES[i]}: m_(k+1) = m_k + dt / tau * "
-                    f"(e_(k+1) - m_k), m_0 = 0 at the episode start; the observation at step k "
-                    f"is m_k (it lags the error by one step)")
+        units.append(TRACKING_UNITS[i] if mode == "filter" else f"({TRACKING_UNITS[i]}) s")
+        desc.append(f"{what} {TRACKING_NAMES[i]}: {update}, m_0 = 0 at the episode start; the "
+                    f"observation at step k is m_k (it lags the error by one step)")
     channels = [
         {"index": i, "name": n, "unit": u, "offset": float(o), "scale": float(s),
          "description": d}
@@ -721,9 +727,10 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         "max_input_delay_steps_training": cfg.env.disturbances.max_delay,
         "error_filter": {"channels": list(cfg.env.integral_channels),
                          "tau_s": cfg.env.integral_tau,
-                         "update": "m_(k+1) = m_k + (dt / tau_s) * (e_(k+1) - m_k), m_0 = 0; "
-                                   "e = the measured tracking error channel (the same values "
-                                   "as the observation's err_<name> before scaling)"}
+                         "mode": cfg.env.integral_mode,
+                         "update": _ERROR_FILTER[cfg.env.integral_mode][1].replace("tau", "tau_s")
+                         + ", m_0 = 0; e = the measured tracking error channel (the same "
+                           "values as the observation's err_<name> before scaling)"}
         if cfg.env.integral_channels else None,
         "trim_table": {
             "source": "cz150_marl.trim.trim(kappa, gamma, airspeed, aircraft) with the run's "

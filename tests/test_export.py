@@ -157,6 +157,8 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert [c["scale"] for c in side["input"]["channels"][-3:]] == [2.0, 2.0, 2.0]
     assert side["error_filter"]["channels"] == list(CHANNELS)
     assert side["error_filter"]["tau_s"] == 5.0 and side["input"]["obs_squash"] == "softsign"
+    assert side["error_filter"]["mode"] == "filter"
+    assert side["error_filter"]["update"].startswith("m_(k+1) = m_k + dt / tau_s")
     assert [o["name"] for o in side["outputs"]] == ["action", "delta_cmd_offset", "delta_cmd",
                                                    "pwm"]
     assert side["dt"] == 0.04 and len(side["trim_table"]["trims"]) == 21

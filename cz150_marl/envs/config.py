@@ -107,6 +107,9 @@ class EnvConfig:
             also observes (channels ``int_<name>`` after the layout's; default none, as the
             paper). integral_tau: time constant of that filter [s] (an exponential moving
             average of the measured error, m_k+1 = m_k + dt / tau (e_k+1 - m_k)).
+            integral_mode: ``filter`` (that moving average, default) or ``leaky``: a leaky
+            integral of the error, m_k+1 = m_k + dt (e_k+1 - m_k / tau), whose steady value
+            is tau times a constant error (integral action; docs/modelling.md).
             integral_scale: the scale each filtered channel is divided by before clipping to
             [-1, 1]; empty = the channel's ``tracking_scale`` (docs/modelling.md,
             "Observation").
@@ -153,6 +156,7 @@ class EnvConfig:
     ground_velocity_scale: tuple[float, float, float] = GROUND_VELOCITY_SCALE
     integral_channels: tuple[str, ...] = ()
     integral_tau: float = 5.0
+    integral_mode: str = "filter"
     integral_scale: tuple[float, ...] = ()
     obs_squash: str = "clip"
     kappa_weights: tuple[float, ...] = ()
@@ -191,6 +195,9 @@ class EnvConfig:
                              f"got {self.integral_channels!r}")
         if not (self.integral_tau > 0 and math.isfinite(self.integral_tau)):
             raise ValueError(f"env.integral_tau must be positive, got {self.integral_tau}")
+        if self.integral_mode not in ("filter", "leaky"):
+            raise ValueError(f"env.integral_mode must be 'filter' or 'leaky', "
+                             f"got {self.integral_mode!r}")
         if self.integral_scale and (len(self.integral_scale) != len(self.integral_channels)
                                     or not all(s > 0 for s in self.integral_scale)):
             raise ValueError("env.integral_scale needs one positive value per integral channel "

@@ -19,7 +19,8 @@ t               (B,)         step counter within the episode
 key             (B,)         per-(seed, episode) random key (:mod:`cz150_marl.rng`)
 seed, episode   (B,)         env seed and episode counter (for the next reset)
 integ           (B, I)       only with ``env.integral_channels`` (I of them): the filtered
-                             measured tracking errors those channels observe
+                             (``integral_mode=leaky``: leakily integrated) measured tracking
+                             errors those channels observe
 ==============  ===========  ===================================================================
 
 Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
@@ -166,6 +167,8 @@ class GameCore:
         self.integral_index = [TRACKING_NAMES.index(c) for c in cfg.integral_channels]
         self.integral_scale = torch.tensor(cfg.integral_scales, dtype=dt, device=self.device)
         self._integral_gain = cfg.dt / cfg.integral_tau
+        # leaky integral: m + dt (e - m / tau) = m + (dt / tau) (tau e - m), the filter of tau e
+        self._integral_input = cfg.integral_tau if cfg.integral_mode == "leaky" else 1.0
         self.aircraft_obs_names = aircraft_obs_names(cfg.observation, cfg.integral_channels)
         self.obs_dim = {"aircraft": len(self.aircraft_obs_names),
                         "adversary": len(ADVERSARY_OBS_NAMES)}
@@ -592,7 +595,8 @@ class GameCore:
         if self.integral_index:
             # the on-board filter of the measured errors (docs/modelling.md, "Observation")
             meas = obs["tracking_error"][:, self.integral_index]
-            new["integ"] = state["integ"] + self._integral_gain * (meas - state["integ"])
+            new["integ"] = state["integ"] + self._integral_gain * (
+                self._integral_input * meas - state["integ"])
         tc = self.cfg.termination
         euler = x_next[:, S.EULER]
         finite = torch.isfinite(x_next).all(-1) & torch.isfinite(obs["path_error"])

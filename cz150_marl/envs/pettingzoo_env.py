@@ -113,7 +113,8 @@ class Cz150ParallelEnv(ParallelEnv):
     tell a crab into the wind from a drift off the path (docs/learning.md). Two options of
     the quick recipe extend the layout (off by default): ``integral_channels`` (e.g.
     ``("V_r", "cross", "down")``) appends ``int_<name>``, the on-board moving average
-    (``integral_tau``, 5 s) of those measured errors divided by ``integral_scale``; and
+    (``integral_tau``, 5 s; ``integral_mode="leaky"``: their leaky integral) of those measured
+    errors divided by ``integral_scale``; and
     ``obs_squash="softsign"`` maps the error channels (0-12, 27 on) to z / (1 + |z|) of the
     scaled error z instead of clipping (docs/modelling.md, "Observations").
 

@@ -40,6 +40,7 @@ def test_names_sizes_and_default_off() -> None:
     (dict(integral_channels=("cross", "cross"), integral_scale=()), "integral_channels"),
     (dict(integral_tau=0.0), "integral_tau"),
     (dict(integral_tau=float("nan")), "integral_tau"),
+    (dict(integral_mode="integral"), "integral_mode"),
     (dict(integral_scale=(1.0,)), "integral_scale"),
     (dict(integral_scale=(1.0, -1.0, 1.0)), "integral_scale"),
 ])
@@ -73,8 +74,29 @@ def test_filter_is_the_moving_average_of_the_measured_errors() -> None:
     assert m.abs().max() > 0.1
 
 
-def test_pettingzoo_equals_the_native_env_with_the_filter() -> None:
-    options = dict(uncertainty="stochastic", integral_channels=CHANNELS)
+def test_leaky_mode_integrates_the_measured_errors() -> None:
+    """integral_mode=leaky: m_k+1 = m_k + dt (e_k+1 - m_k / tau), m_0 = 0; the observation at
+    step k shows m_k / scale (softsign here)."""
+    cfg = _cfg(integral_tau=2.0, integral_mode="leaky", integral_scale=(4.0, 4.0, 4.0),
+               obs_squash="softsign")
+    core = GameCore(cfg)
+    n = 3
+    state, obs = core.fresh(torch.arange(n), torch.zeros(n, dtype=torch.long))
+    idx = [TRACKING_NAMES.index(c) for c in CHANNELS]
+    m = torch.zeros(n, 3)
+    for _ in range(30):
+        state, obs = core.step(state, torch.full((n, 4), 0.1))
+        torch.testing.assert_close(obs["integral_error"], m)
+        z = m / 4.0
+        torch.testing.assert_close(obs["aircraft"][:, 30:], z / (1 + z.abs()))
+        m = m + cfg.dt * (obs["tracking_error"][:, idx] - m / cfg.integral_tau)
+        torch.testing.assert_close(state["integ"], m)
+    assert m.abs().max() > 0.1
+
+
+@pytest.mark.parametrize("mode", ["filter", "leaky"])
+def test_pettingzoo_equals_the_native_env_with_the_filter(mode) -> None:
+    options = dict(uncertainty="stochastic", integral_channels=CHANNELS, integral_mode=mode)
     env = make_torchrl_env(2, seed=5, **options)
     td = env.reset()
     pz = parallel_env(fast=False, **options)
