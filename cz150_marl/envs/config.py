@@ -266,7 +266,8 @@ class EnvConfig:
 #: sensors), not the world: the same trial under two settings of these flies the same physics
 #: with the same random numbers.
 OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
-                      "integral_channels", "integral_tau", "integral_scale", "obs_squash")
+                      "integral_channels", "integral_tau", "integral_mode", "integral_scale",
+                      "obs_squash")
 #: The aircraft policy's whole interface: its observation and the action-to-command map
 #: (``action_half_range``). Like the observation, the map changes no random number: a trial
 #: flies the same world under any setting of these.

@@ -1,0 +1,62 @@
+"""``python -m cz150_marl.training.ensemble``: several runs' aircraft as one policy."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from cz150_marl.evaluation.policies import controller_from_run, load_group_policy
+from cz150_marl.training.config import run_config_from_dict
+from cz150_marl.training.ensemble import build_ensemble, main
+from cz150_marl.training.rarl import Trainer
+
+TINY = {
+    "train": {"mode": "stochastic", "n_iter": 1, "n_envs": 4, "compile_env": False,
+              "compile_update": False, "compile_policy": False, "eval_every": 0},
+    "ppo": {"n_steps": 32, "minibatch_size": 32, "n_epochs": 1},
+    "logging": {"csv": True, "tensorboard": False, "progress": False},
+}
+
+
+def _run(path: Path, seed: int, **env) -> Path:
+    cfg = run_config_from_dict({**TINY, "seed": seed, **({"env": env} if env else {})})
+    Trainer(cfg, path).run()
+    (path / "config.yaml").write_text(yaml.safe_dump(json.loads(json.dumps(cfg.to_dict()))))
+    return path
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> list[Path]:
+    base = tmp_path_factory.mktemp("members")
+    return [_run(base / f"s{s}", s) for s in (1, 2)]
+
+
+def test_the_ensemble_flies_the_mean_of_its_members(runs: list[Path], tmp_path) -> None:
+    out = build_ensemble(tmp_path / "ens", [f"{runs[0]}@last", str(runs[1])])
+    pol, _, _ = load_group_policy(out, "final", "aircraft")
+    members = [load_group_policy(r, c, "aircraft")[0] for r, c in ((runs[0], "last"),
+                                                                    (runs[1], "final"))]
+    obs = torch.randn(5, pol.net.obs_dim)
+    torch.testing.assert_close(pol(obs), (members[0](obs) + members[1](obs)) / 2)
+    info = json.loads((out / "ensemble.json").read_text())
+    assert [m["checkpoint"] for m in info["members"]] == ["last", "final"]
+    controller_from_run(out)  # evaluation reads it as a run
+    # an ensemble can be a member: its members are taken over (3 nets)
+    again = build_ensemble(tmp_path / "ens2", [str(out), str(runs[0])])
+    assert len(load_group_policy(again, "final", "aircraft")[0].net.members) == 3
+
+
+def test_bad_members_are_refused(runs: list[Path], tmp_path) -> None:
+    other = _run(tmp_path / "other", 3, action_half_range=[0.4, 0.55, 0.55, 60.0])
+    with pytest.raises(ValueError, match="action_half_range"):
+        build_ensemble(tmp_path / "a", [str(runs[0]), str(other)])
+    with pytest.raises(ValueError, match="at least two"):
+        build_ensemble(tmp_path / "b", [str(runs[0])])
+    with pytest.raises(ValueError, match="already holds a run"):
+        build_ensemble(runs[1], [str(runs[0]), str(runs[0])])
+    with pytest.raises(SystemExit, match="error: .*at least two"):
+        main([str(tmp_path / "c"), str(runs[0])])
