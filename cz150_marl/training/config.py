@@ -119,6 +119,14 @@ class TrainConfig:
             ``aircraft_vs_adversaries`` plays the adversaries of all of them, each in an
             equal block of the adversary's envs (docs/training.md, "Training against
             frozen opponents"). Their observation layouts must be this run's.
+        validation_adversary: a run directory or checkpoint whose frozen adversary also
+            flies every learning-curve point's trials (the same seeds, adversarial
+            uncertainty), logged as ``eval/adv_mpe``, ``eval/adv_maxpe``,
+            ``eval/adv_failure_rate`` and added, scaled as the stochastic terms, to the
+            ``select_best`` score. Meant for an adversary trained against another
+            controller (``adversary_vs_policy``), never the evaluation adversary, whose
+            trials it would then select on (docs/training.md, "Learning curve"). Empty: the
+            learning curve is stochastic only.
         eval_every: every this many iterations (and at the end) fly the deterministic
             aircraft policy on ``eval_trials`` fixed trials (stochastic uncertainty, full
             disturbances, patterns cycled) and log ``eval/mpe``, ``eval/maxpe``,
@@ -179,6 +187,7 @@ class TrainConfig:
     population_policy: str = "best"
     init_from: str = ""
     opponents: tuple[str, ...] = ()
+    validation_adversary: str = ""
 
 
 @dataclass(frozen=True)
@@ -233,6 +242,10 @@ class RunConfig:
         elif t.opponents:
             raise ValueError(f"train.opponents is read by the adversary_vs_policy and "
                              f"aircraft_vs_adversaries modes only, not {t.mode}")
+        if t.validation_adversary and (t.eval_every < 1
+                                       or "aircraft" not in TRAIN_MODES[t.mode][1]):
+            raise ValueError("train.validation_adversary flies the learning-curve trials: it "
+                             "needs train.eval_every > 0 and a trained aircraft")
         if not all(isinstance(o, str) and o for o in t.opponents):
             raise ValueError(f"train.opponents must be non-empty paths, got {t.opponents!r}")
         if t.population_policy not in POPULATION_POLICIES:

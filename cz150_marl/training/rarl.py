@@ -64,6 +64,8 @@ EVAL_BASE_SEED = 3_000_000
 log = logging.getLogger(__name__)
 #: Learning-curve columns of metrics.csv (NaN in the rows of iterations not evaluated).
 EVAL_KEYS = ("eval/mpe", "eval/maxpe", "eval/failure_rate", "eval/full_mpe", "time/eval_s")
+#: ``train.validation_adversary``: the same trials under that frozen adversary.
+ADV_EVAL_KEYS = ("eval/adv_mpe", "eval/adv_maxpe", "eval/adv_failure_rate")
 #: ``train.select_best``: the learning-curve score, each T1 target (docs/learning.md) as 1.
 SELECT_SCALE = {"eval/mpe": 3.0, "eval/maxpe": 8.0, "eval/failure_rate": 0.02}
 SELECT_KEYS = ("eval/score", "eval/best_iteration")
@@ -71,9 +73,15 @@ SELECT_KEYS = ("eval/score", "eval/best_iteration")
 
 def selection_score(point: dict[str, float]) -> float:
     """``mpe / 3 m + maxpe / 8 m + failure_rate / 0.02`` of a learning-curve point (lower is
-    better).
+    better), plus the same terms of its adversarial trials when it has them
+    (``train.validation_adversary``: ``eval/adv_*``).
     """
-    return sum(point[k] / v for k, v in SELECT_SCALE.items())
+    score = sum(point[k] / v for k, v in SELECT_SCALE.items())
+    for k, v in SELECT_SCALE.items():
+        adv = k.replace("eval/", "eval/adv_")
+        if adv in point:
+            score += point[adv] / v
+    return score
 
 
 def _env_seed(seed: int, iteration: int) -> int:
@@ -157,6 +165,7 @@ class Trainer:
         # run killed between phases still logs a complete row for that iteration)
         self._pending: dict[str, Any] = {}
         self._eval_core = None
+        self._adv_eval = None  # (core, adversary) of train.validation_adversary
         self._best = {"score": math.inf, "iteration": 0}  # train.select_best
 
     # ----------------------------------------------------------------- set-up
@@ -172,33 +181,39 @@ class Trainer:
         return n if self.cfg.train.adversary_share >= 1.0 else max(
             1, round(self.cfg.train.adversary_share * n))
 
-    def _load_opponents(self, group: str) -> Any:
-        """The frozen ``group`` policy of ``train.opponents`` (several: a :class:`BlockPolicy`
-        over the adversary's envs); each must observe what this run's env gives ``group``.
+    def _load_frozen(self, spec: str, group: str, key: str) -> Any:
+        """The deterministic ``group`` policy of ``spec`` (a run directory: its final policy;
+        or a checkpoint / policy file inside one); it must observe what this run's env gives
+        ``group``. ``key`` names the setting in errors.
         """
         from cz150_marl.envs.core import GameCore
-        from cz150_marl.envs.policy import BlockPolicy
         from cz150_marl.evaluation.policies import load_group_policy
 
+        path = Path(spec)
+        if path.is_file():  # a checkpoint or policy file inside a run directory
+            run, ckpt = path.parent.parent, str(path)
+        elif path.is_dir():
+            run, ckpt = path, "final"
+        else:
+            raise FileNotFoundError(f"{key}: {spec} is neither a run directory nor a "
+                                    "checkpoint file")
+        pol, it, used = load_group_policy(run, ckpt, group, self.device)
         want = GameCore(self.cfg.env, self.cfg.aircraft).obs_dim[group]
-        policies = []
-        for spec in self.cfg.train.opponents:
-            path = Path(spec)
-            if path.is_file():  # a checkpoint or policy file inside a run directory
-                run, ckpt = path.parent.parent, str(path)
-            elif path.is_dir():
-                run, ckpt = path, "final"
-            else:
-                raise FileNotFoundError(f"train.opponents: {spec} is neither a run directory "
-                                        "nor a checkpoint file")
-            pol, it, used = load_group_policy(run, ckpt, group, self.device)
-            got = pol.net.obs_dim
-            if got != want:
-                raise ValueError(f"train.opponents: the {group} of {used} observes {got} "
-                                 f"channels, this run's env gives it {want} (use that run's "
-                                 "env settings)")
-            log.info("frozen %s: %s (iteration %d)", group, used, it)
-            policies.append(pol)
+        if pol.net.obs_dim != want:
+            raise ValueError(f"{key}: the {group} of {used} observes {pol.net.obs_dim} "
+                             f"channels, this run's env gives it {want} (use that run's env "
+                             "settings)")
+        log.info("frozen %s (%s): %s (iteration %d)", group, key, used, it)
+        return pol
+
+    def _load_opponents(self, group: str) -> Any:
+        """The frozen ``group`` policy of ``train.opponents`` (several: a :class:`BlockPolicy`
+        over the adversary's envs).
+        """
+        from cz150_marl.envs.policy import BlockPolicy
+
+        policies = [self._load_frozen(s, group, "train.opponents")
+                    for s in self.cfg.train.opponents]
         if len(policies) == 1:
             return policies[0]
         return BlockPolicy(policies, self.cfg.train.n_envs, self._adversary_envs())
@@ -339,8 +354,10 @@ class Trainer:
         stochastic uncertainty with the run's disturbances, compiled when
         ``train.compile_env``. Returns ``eval/mpe``, ``eval/maxpe`` (means over trials, m),
         ``eval/failure_rate`` and ``eval/full_mpe`` (an early termination counts the
-        termination threshold for the rest of the nominal episode); empty when the run trains
-        no aircraft.
+        termination threshold for the rest of the nominal episode); with
+        ``train.validation_adversary`` also ``eval/adv_mpe``, ``eval/adv_maxpe`` and
+        ``eval/adv_failure_rate`` of the same trials under that frozen adversary. Empty when
+        the run trains no aircraft.
         """
         if "aircraft" not in self.groups:
             return {}
@@ -360,9 +377,23 @@ class Trainer:
         res = run_trials(core, policy, trial_seeds(n, EVAL_BASE_SEED),
                          patterns=trial_patterns(core, n, "cycle"), batch_size=n)
         full = full_episode_mpe(res, cfg.env.termination.max_path_error)
-        return {"eval/mpe": float(res["mpe"].mean()), "eval/maxpe": float(res["maxpe"].mean()),
-                "eval/failure_rate": float(res["failed"].mean()),
-                "eval/full_mpe": float(full.mean())}
+        point = {"eval/mpe": float(res["mpe"].mean()), "eval/maxpe": float(res["maxpe"].mean()),
+                 "eval/failure_rate": float(res["failed"].mean()),
+                 "eval/full_mpe": float(full.mean())}
+        if cfg.train.validation_adversary:
+            if self._adv_eval is None:
+                self._adv_eval = (
+                    make_core(cfg.env, "adversarial", cfg.aircraft,
+                              compile=cfg.train.compile_env),
+                    self._load_frozen(cfg.train.validation_adversary, "adversary",
+                                      "train.validation_adversary"))
+            core, adversary = self._adv_eval
+            res = run_trials(core, policy, trial_seeds(n, EVAL_BASE_SEED), adversary=adversary,
+                             patterns=trial_patterns(core, n, "cycle"), batch_size=n)
+            point.update({"eval/adv_mpe": float(res["mpe"].mean()),
+                          "eval/adv_maxpe": float(res["maxpe"].mean()),
+                          "eval/adv_failure_rate": float(res["failed"].mean())})
+        return point
 
     # ------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
@@ -525,6 +556,8 @@ class Trainer:
                     row = {"iteration": self.iteration}
                     if every > 0 and "aircraft" in self.groups:
                         row.update(dict.fromkeys(EVAL_KEYS, float("nan")))
+                        if self.cfg.train.validation_adversary:
+                            row.update(dict.fromkeys(ADV_EVAL_KEYS, float("nan")))
                         if self.cfg.train.select_best:
                             row.update(dict.fromkeys(SELECT_KEYS, float("nan")))
                         if self.iteration % every == 0 or self.iteration == n_iter:

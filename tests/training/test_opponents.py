@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -142,3 +143,24 @@ def test_evaluation_skips_an_adversary_vs_policy_run(rarl_run: Path, adversary_r
     controllers, _, notes = collect_controllers(cfg, torch.device("cpu"))
     assert len(controllers) == 2  # the RARL run's aircraft and the zero action
     assert any("adversary_vs_policy run" in n and str(adversary_run) in n for n in notes)
+
+
+def test_validation_adversary_flies_the_learning_curve_trials(rarl_run: Path,
+                                                              tmp_path) -> None:
+    from cz150_marl.training.rarl import selection_score
+
+    cfg = _config(mode="stochastic", eval_every=1, eval_trials=3, select_best=True,
+                  validation_adversary=str(rarl_run))
+    t = Trainer(cfg, tmp_path / "run")
+    t.run()
+    row = next(csv.DictReader(open(tmp_path / "run" / "metrics.csv")))
+    point = {k: float(v) for k, v in row.items() if k.startswith("eval/")}
+    for k in ("eval/adv_mpe", "eval/adv_maxpe", "eval/adv_failure_rate"):
+        assert k in point and point[k] == point[k]  # logged, not NaN
+    assert point["eval/adv_mpe"] != point["eval/mpe"]  # other trials' outcome: Delta_C differs
+    plain = {k: point[k] for k in ("eval/mpe", "eval/maxpe", "eval/failure_rate")}
+    adv = (point["eval/adv_mpe"] / 3.0 + point["eval/adv_maxpe"] / 8.0
+           + point["eval/adv_failure_rate"] / 0.02)
+    assert point["eval/score"] == pytest.approx(selection_score(plain) + adv)
+    with pytest.raises(ValueError, match="validation_adversary"):
+        _config(mode="stochastic", eval_every=0, validation_adversary=str(rarl_run))
