@@ -1,0 +1,4 @@
+- runs=[results/runs/ensemble_warm_rarl,results/runs/ensemble_robust_hr55dw,results/runs/adversary_vs_uic]
+- baselines=[uic]
+- progress=false
+- example.enabled=false
