@@ -8,6 +8,9 @@ stochastic), one thin line per run and the mean over runs bold::
 
     python -m cz150_marl.evaluation.curves outputs/rarl outputs/stochastic --out curves.png
 
+Runs trained with ``train.validation_adversary`` also logged the same trials under that
+adversary (``eval/adv_*``); those are drawn dashed in the MPE, MaxPE and failure panels.
+
 Arguments are run directories or folders below which every run directory is used.
 """
 
@@ -30,6 +33,9 @@ __all__ = ["Curve", "load_curve", "load_curves", "mean_curve", "learning_curve_f
 #: (column, axis label) of the panels.
 PANELS = (("eval/mpe", "MPE (m)"), ("eval/maxpe", "MaxPE (m)"),
           ("eval/failure_rate", "failure rate"), ("eval/full_mpe", "full-episode MPE (m)"))
+#: panel column -> its column under ``train.validation_adversary`` (drawn dashed).
+ADV_COLUMNS = {"eval/mpe": "eval/adv_mpe", "eval/maxpe": "eval/adv_maxpe",
+               "eval/failure_rate": "eval/adv_failure_rate"}
 
 
 @dataclass
@@ -64,6 +70,9 @@ def load_curve(run_dir: str | Path) -> Curve:
     per_iter = cfg.train.n_envs * cfg.ppo.n_steps
     samples = np.array([int(float(r["iteration"])) * per_iter for r in rows], dtype=float)
     values = {k: np.array([float(r[k]) for r in rows]) for k, _ in PANELS}
+    for adv in ADV_COLUMNS.values():
+        if all(r.get(adv) not in (None, "", "nan") for r in rows):
+            values[adv] = np.array([float(r[adv]) for r in rows])
     label = METHOD_LABELS.get(cfg.train.mode, cfg.train.mode)
     if cfg.env.observation == "paper" and cfg.ppo.gamma == 0.99:
         label += " (paper setting)"
@@ -115,6 +124,11 @@ def learning_curve_figure(curves: Sequence[Curve], path: str | Path,
             grid, mean = mean_curve(mine, key)
             ax.plot(grid / 1e6, mean, color=colour, lw=2,
                     label=f"{label} ({len(mine)} run{'s' if len(mine) > 1 else ''})")
+            adv = [c for c in mine if ADV_COLUMNS.get(key) in c.values]
+            if adv:
+                grid, mean = mean_curve(adv, ADV_COLUMNS[key])
+                ax.plot(grid / 1e6, mean, color=colour, lw=1.5, ls="--",
+                        label=f"{label}, under the validation adversary")
         ax.set_xlabel("aircraft samples (M)")
         ax.set_ylabel(ylabel)
         ax.set_ylim(bottom=0)

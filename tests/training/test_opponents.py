@@ -162,5 +162,13 @@ def test_validation_adversary_flies_the_learning_curve_trials(rarl_run: Path,
     adv = (point["eval/adv_mpe"] / 3.0 + point["eval/adv_maxpe"] / 8.0
            + point["eval/adv_failure_rate"] / 0.02)
     assert point["eval/score"] == pytest.approx(selection_score(plain) + adv)
+    # the learning-curve figure reads the adversarial columns and draws them (dashed)
+    from cz150_marl.evaluation.curves import learning_curve_figure, load_curve
+
+    (tmp_path / "run" / "config.yaml").write_text(
+        yaml.safe_dump(json.loads(json.dumps(cfg.to_dict()))))
+    curve = load_curve(tmp_path / "run")
+    assert curve.values["eval/adv_failure_rate"].tolist() == [point["eval/adv_failure_rate"]]
+    assert learning_curve_figure([curve], tmp_path / "curves.png").stat().st_size > 0
     with pytest.raises(ValueError, match="validation_adversary"):
         _config(mode="stochastic", eval_every=0, validation_adversary=str(rarl_run))
