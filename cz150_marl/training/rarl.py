@@ -123,8 +123,9 @@ class Trainer:
                 fixed_policy = load_uic_policy(cfg.train.uic_controllers or None,
                                                num_envs=cfg.train.n_envs, config=cfg.env,
                                                aircraft=cfg.aircraft, device=self.device)
-            elif fixed_policy is None:
-                fixed_policy = self._load_opponents(group)
+            elif fixed_policy is None:  # without touching the seeded stream of this run
+                with torch.random.fork_rng(devices=[]):
+                    fixed_policy = self._load_opponents(group)
             opponents[group] = fixed_policy
         self.opponents = opponents
         self.iteration, self.phase = 0, 0
@@ -357,10 +358,16 @@ class Trainer:
         termination threshold for the rest of the nominal episode); with
         ``train.validation_adversary`` also ``eval/adv_mpe``, ``eval/adv_maxpe`` and
         ``eval/adv_failure_rate`` of the same trials under that frozen adversary. Empty when
-        the run trains no aircraft.
+        the run trains no aircraft. Torch's global random stream is restored afterwards
+        (building networks to load a frozen adversary draws from it), so the learning curve
+        never changes the training that follows.
         """
         if "aircraft" not in self.groups:
             return {}
+        with torch.random.fork_rng(devices=[]):
+            return self._learning_curve_point()
+
+    def _learning_curve_point(self) -> dict[str, float]:
         from cz150_marl.evaluation.metrics import full_episode_mpe
         from cz150_marl.evaluation.trials import make_core, run_trials, trial_patterns, trial_seeds
 

@@ -172,3 +172,15 @@ def test_validation_adversary_flies_the_learning_curve_trials(rarl_run: Path,
     assert learning_curve_figure([curve], tmp_path / "curves.png").stat().st_size > 0
     with pytest.raises(ValueError, match="validation_adversary"):
         _config(mode="stochastic", eval_every=0, validation_adversary=str(rarl_run))
+
+
+def test_validation_adversary_leaves_the_training_unchanged(rarl_run: Path, tmp_path) -> None:
+    """Loading and flying the validation adversary draws nothing from the run's seeded
+    stream: the weights after two iterations equal those of the run without it."""
+    weights = []
+    for name, extra in (("plain", {}), ("adv", {"validation_adversary": str(rarl_run)})):
+        t = Trainer(_config(mode="stochastic", n_iter=2, eval_every=1, eval_trials=2, **extra),
+                    tmp_path / name)
+        t.run()
+        weights.append(_params(t.actor["aircraft"]))
+    assert _same(*weights)
