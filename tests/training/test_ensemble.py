@@ -7,26 +7,14 @@ from pathlib import Path
 
 import pytest
 import torch
-import yaml
+from _train_utils import tiny_config, train_run
 
 from cz150_marl.evaluation.policies import controller_from_run, load_group_policy
-from cz150_marl.training.config import run_config_from_dict
 from cz150_marl.training.ensemble import build_ensemble, main
-from cz150_marl.training.rarl import Trainer
-
-TINY = {
-    "train": {"mode": "stochastic", "n_iter": 1, "n_envs": 4, "compile_env": False,
-              "compile_update": False, "compile_policy": False, "eval_every": 0},
-    "ppo": {"n_steps": 32, "minibatch_size": 32, "n_epochs": 1},
-    "logging": {"csv": True, "tensorboard": False, "progress": False},
-}
 
 
 def _run(path: Path, seed: int, **env) -> Path:
-    cfg = run_config_from_dict({**TINY, "seed": seed, **({"env": env} if env else {})})
-    Trainer(cfg, path).run()
-    (path / "config.yaml").write_text(yaml.safe_dump(json.loads(json.dumps(cfg.to_dict()))))
-    return path
+    return train_run(tiny_config(seed=seed, env=env or None), path)
 
 
 @pytest.fixture(scope="module")

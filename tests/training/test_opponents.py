@@ -3,56 +3,33 @@
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import pytest
 import torch
-import yaml
+from _train_utils import same_tensors, tiny_config, train_run
 
 from cz150_marl.envs.policy import BlockPolicy
-from cz150_marl.training.config import run_config_from_dict
 from cz150_marl.training.models import policy_net
 from cz150_marl.training.rarl import Trainer
 
-# one iteration of 4 envs x 32 steps, eager, no learning curve
-TINY = {
-    "seed": 3,
-    "train": {"mode": "rarl", "n_iter": 1, "n_envs": 4, "compile_env": False,
-              "compile_update": False, "compile_policy": False, "eval_every": 0},
-    "ppo": {"n_steps": 32, "minibatch_size": 32, "n_epochs": 1},
-    "logging": {"csv": True, "tensorboard": False, "progress": False},
-}
-
 
 def _config(env=None, **train):
-    return run_config_from_dict({**TINY, "train": {**TINY["train"], **train},
-                                 **({"env": env} if env else {})})
-
-
-def _train(cfg, run: Path) -> Path:
-    """Train a run and write its config.yaml, as train.py does (runs are read by it)."""
-    Trainer(cfg, run).run()
-    (run / "config.yaml").write_text(yaml.safe_dump(json.loads(json.dumps(cfg.to_dict()))))
-    return run
+    return tiny_config(seed=3, env=env, **{"mode": "rarl", **train})
 
 
 def _params(module: torch.nn.Module) -> list[torch.Tensor]:
     return [p.detach().clone() for p in module.parameters()]
 
 
-def _same(a: list[torch.Tensor], b: list[torch.Tensor]) -> bool:
-    return all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
-
-
 @pytest.fixture(scope="module")
 def rarl_run(tmp_path_factory) -> Path:
-    return _train(_config(), tmp_path_factory.mktemp("rarl"))
+    return train_run(_config(), tmp_path_factory.mktemp("rarl"))
 
 
 @pytest.fixture(scope="module")
 def adversary_run(rarl_run: Path, tmp_path_factory) -> Path:
-    return _train(_config(mode="adversary_vs_policy", opponents=[str(rarl_run)]),
+    return train_run(_config(mode="adversary_vs_policy", opponents=[str(rarl_run)]),
                   tmp_path_factory.mktemp("adv"))
 
 
@@ -72,7 +49,7 @@ def test_adversary_trains_against_the_frozen_aircraft_of_a_run(rarl_run: Path,
     assert torch.equal(frozen(obs), want)  # the run's aircraft, deterministic
     before = _params(frozen)
     t.run()
-    assert _same(_params(frozen), before)  # frozen: only the adversary learns
+    assert same_tensors(_params(frozen), before)  # frozen: only the adversary learns
 
 
 def test_aircraft_trains_against_several_frozen_adversaries(rarl_run: Path,
@@ -92,7 +69,7 @@ def test_aircraft_trains_against_several_frozen_adversaries(rarl_run: Path,
     frozen = [_params(p) for p in block.policies]
     t.run()
     assert t.iteration == 1
-    assert all(_same(_params(p), f) for p, f in zip(block.policies, frozen, strict=True))
+    assert all(same_tensors(_params(p), f) for p, f in zip(block.policies, frozen, strict=True))
     assert (tmp_path / "run" / "policies" / "aircraft.pt").is_file()
 
 
@@ -151,9 +128,8 @@ def test_validation_adversary_flies_the_learning_curve_trials(rarl_run: Path,
 
     cfg = _config(mode="stochastic", eval_every=1, eval_trials=3, select_best=True,
                   validation_adversary=str(rarl_run))
-    t = Trainer(cfg, tmp_path / "run")
-    t.run()
-    row = next(csv.DictReader(open(tmp_path / "run" / "metrics.csv")))
+    run = train_run(cfg, tmp_path / "run")
+    row = next(csv.DictReader(open(run / "metrics.csv")))
     point = {k: float(v) for k, v in row.items() if k.startswith("eval/")}
     for k in ("eval/adv_mpe", "eval/adv_maxpe", "eval/adv_failure_rate"):
         assert k in point and point[k] == point[k]  # logged, not NaN
@@ -165,9 +141,7 @@ def test_validation_adversary_flies_the_learning_curve_trials(rarl_run: Path,
     # the learning-curve figure reads the adversarial columns and draws them (dashed)
     from cz150_marl.evaluation.curves import learning_curve_figure, load_curve
 
-    (tmp_path / "run" / "config.yaml").write_text(
-        yaml.safe_dump(json.loads(json.dumps(cfg.to_dict()))))
-    curve = load_curve(tmp_path / "run")
+    curve = load_curve(run)
     assert curve.values["eval/adv_failure_rate"].tolist() == [point["eval/adv_failure_rate"]]
     assert learning_curve_figure([curve], tmp_path / "curves.png").stat().st_size > 0
     with pytest.raises(ValueError, match="validation_adversary"):
@@ -183,4 +157,4 @@ def test_validation_adversary_leaves_the_training_unchanged(rarl_run: Path, tmp_
                     tmp_path / name)
         t.run()
         weights.append(_params(t.actor["aircraft"]))
-    assert _same(*weights)
+    assert same_tensors(*weights)
