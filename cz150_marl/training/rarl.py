@@ -187,7 +187,7 @@ class Trainer:
         or a checkpoint / policy file inside one); it must observe what this run's env gives
         ``group``. ``key`` names the setting in errors.
         """
-        from cz150_marl.envs.core import GameCore
+        from cz150_marl.envs.channels import ADVERSARY_OBS_NAMES, aircraft_obs_names
         from cz150_marl.evaluation.policies import load_group_policy
 
         path = Path(spec)
@@ -199,7 +199,9 @@ class Trainer:
             raise FileNotFoundError(f"{key}: {spec} is neither a run directory nor a "
                                     "checkpoint file")
         pol, it, used = load_group_policy(run, ckpt, group, self.device)
-        want = GameCore(self.cfg.env, self.cfg.aircraft).obs_dim[group]
+        env = self.cfg.env
+        want = len(aircraft_obs_names(env.observation, env.integral_channels)
+                   if group == "aircraft" else ADVERSARY_OBS_NAMES)
         if pol.net.obs_dim != want:
             raise ValueError(f"{key}: the {group} of {used} observes {pol.net.obs_dim} "
                              f"channels, this run's env gives it {want} (use that run's env "
