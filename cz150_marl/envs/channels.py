@@ -11,7 +11,7 @@ import math
 from cz150_marl.physics.state import DELTA_C_NAMES
 
 __all__ = ["TRACKING_NAMES", "TRACKING_SCALE", "WIDE_TRACKING_SCALE", "TRACKING_UNITS",
-           "AIRCRAFT_OBS_NAMES",
+           "AIRCRAFT_OBS_NAMES", "PRIVILEGED_NAMES", "PRIVILEGED_SCALE",
            "GROUND_VELOCITY_NAMES", "GROUND_VELOCITY_SCALE", "OBSERVATIONS",
            "aircraft_obs_names", "ADVERSARY_OBS_NAMES", "REWARD_TERMS", "KAPPA_SCALE",
            "GAMMA_SCALE"]
@@ -41,6 +41,15 @@ AIRCRAFT_OBS_NAMES = (
 #: down; the cross-track entry is the cross-track drift rate.
 GROUND_VELOCITY_NAMES = ("vel_along", "vel_cross", "vel_down")
 GROUND_VELOCITY_SCALE = (5.0, 5.0, 5.0)
+#: The hidden variables of the game a centralised critic may see (``ppo.critic_observation=
+#: privileged``, docs/training.md): Delta_C over its amplitude box, the steady wind in the path
+#: frame (along-track, cross-track right +, down), the body-axis Dryden gust and the input
+#: delay. No aircraft measures these; only training uses them (the actor never sees them).
+PRIVILEGED_NAMES = (tuple(f"true_{n}" for n in DELTA_C_NAMES)
+                    + ("wind_along", "wind_cross", "wind_down", "gust_u", "gust_v", "gust_w",
+                       "delay"))
+#: Scales of the wind and gust entries [m/s] (squashed as the errors are).
+PRIVILEGED_SCALE = {"wind": 10.0, "gust": 5.0}
 #: Aircraft observation layouts: the paper's 27 channels, or those plus the ground velocity.
 OBSERVATIONS = ("paper", "ground_velocity")
 

@@ -52,6 +52,8 @@ from cz150_marl.envs.channels import (
     GROUND_VELOCITY_SCALE,
     KAPPA_SCALE,
     OBSERVATIONS,
+    PRIVILEGED_NAMES,
+    PRIVILEGED_SCALE,
     REWARD_TERMS,
     TRACKING_NAMES,
     TRACKING_SCALE,
@@ -172,6 +174,7 @@ class GameCore:
         self.aircraft_obs_names = aircraft_obs_names(cfg.observation, cfg.integral_channels)
         self.obs_dim = {"aircraft": len(self.aircraft_obs_names),
                         "adversary": len(ADVERSARY_OBS_NAMES)}
+        self.privileged_dim = len(PRIVILEGED_NAMES)
         self.act_dim = {"aircraft": S.COMMAND_DIM, "adversary": S.DELTA_C_DIM}
         self.step = torch.compile(self.step_eager, dynamic=False) if compile else self.step_eager
         self._compiled = bool(compile)
@@ -372,6 +375,29 @@ class GameCore:
         return torch.stack((c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]),
                            dim=-1)
 
+    def privileged(self, state: dict[str, torch.Tensor], ref: Any = None) -> torch.Tensor:
+        """The game's hidden variables for a centralised critic (B, 13), in [-1, 1]
+        (``PRIVILEGED_NAMES``): Delta_C over its amplitude box, the steady wind in the path
+        frame of the reference (along-track, cross-track right +, down) and the body-axis gust
+        over ``PRIVILEGED_SCALE`` (squashed as the errors are), the input delay over
+        ``max(1, max_delay)``. Noise-free; ``ref`` is the reference at ``state["s"]`` (looked
+        up when None).
+        """
+        if ref is None:
+            ref = self.bank.lookup(state["pattern"], state["s"])
+        w = state["wind"]
+        c, s = torch.cos(ref.course), torch.sin(ref.course)
+        wind = torch.stack((c * w[:, 0] + s * w[:, 1], -s * w[:, 0] + c * w[:, 1], w[:, 2]),
+                           dim=-1)
+        delay = state["delay"].to(self.dtype).unsqueeze(-1) / max(1, self.max_delay)
+        out = torch.cat((
+            self.process.normalise(state["delta_c"]),
+            self.squash(wind / PRIVILEGED_SCALE["wind"]),
+            self.squash(self.gust(state) / PRIVILEGED_SCALE["gust"]),
+            delay,
+        ), dim=-1)
+        return torch.nan_to_num(out, 0.0).clamp(-1.0, 1.0)
+
     def squash(self, z: torch.Tensor) -> torch.Tensor:
         """Bound scaled error channels: clip to [-1, 1], or softsign z / (1 + |z|)
         (``env.obs_squash``); NaN stays NaN (the observation maps it to 0).
@@ -402,7 +428,8 @@ class GameCore:
             ``gamma`` (B,), and with the ground velocity its raw ``ground_velocity_error``
             (B, 3) [m/s]; with ``env.integral_channels`` the filtered errors ``integral_error``
             (B, I) (the state's ``integ``: filtered up to the previous step, so a step's own
-            error enters the next observation).
+            error enters the next observation); ``privileged`` (B, 13), the hidden variables
+            a centralised critic may see (:meth:`privileged`).
         """
         err, _, ref = self._errors(state, noisy=True)
         e = self.scaled_errors(err)
@@ -435,6 +462,7 @@ class GameCore:
             "cmd_ref": ref.delta_cmd,
             "kappa": ref.kappa,
             "gamma": ref.gamma,
+            "privileged": self.privileged(state, ref),
             **extra,
         }
 

@@ -217,6 +217,16 @@ class Cz150ParallelEnv(ParallelEnv):
     (observations stay finite). Truncated at the pattern's nominal flight time
     (path length / V_r, 799 to 1353 steps). After either, ``agents`` is empty.
 
+    State
+    -----
+    ``state()`` (``state_space``: ``Box(-1, 1, (obs_dim + 13,), float32)``): the aircraft's
+    observation followed by the hidden variables of the game, for a centralised critic --
+    ``true_dCX`` .. ``true_dCN`` (Delta_C over its amplitude box, as the adversary sees it),
+    ``wind_along`` / ``wind_cross`` / ``wind_down`` (steady wind in the reference's path frame
+    over 10 m/s), ``gust_u`` / ``gust_v`` / ``gust_w`` (body-axis Dryden gust over 5 m/s), these
+    six squashed as the errors are (``env.obs_squash``), and ``delay`` (the input delay over
+    max(1, max_delay)). No aircraft measures these; a policy that flies must not read them.
+
     Infos (at reset and at every step, the same keys for every agent, float32 numpy):
     ``path_error`` [m] (true), ``reward_<term>`` for the six terms (0 at reset),
     ``delta_c`` (6,) current Delta_C, ``cmd`` (4,) delta_cmd_k, ``saturated`` (4,) 1.0 where
@@ -280,6 +290,10 @@ class Cz150ParallelEnv(ParallelEnv):
             a: spaces.Box(-1.0, 1.0, (self.core.act_dim[a],), np.float32)
             for a in self.possible_agents
         }
+        #: ``state()``: the aircraft's observation followed by the game's hidden variables
+        self.state_space = spaces.Box(
+            -1.0, 1.0, (self.core.obs_dim["aircraft"] + self.core.privileged_dim,), np.float32)
+        self._aircraft_obs: np.ndarray | None = None
         self._seed: int | None = None
         self._episode = -1
         self._state: dict[str, torch.Tensor] | None = None
@@ -377,6 +391,7 @@ class Cz150ParallelEnv(ParallelEnv):
         else:
             self._state, out = self._core_step.fresh(seed_t, episode_t)
         obs, info = self._numpy_out({**self.core.zero_info(1), **out})
+        self._aircraft_obs = obs["aircraft"]
         self.agents = list(self.possible_agents)
         self._flown = []
         self._record_position()
@@ -410,6 +425,7 @@ class Cz150ParallelEnv(ParallelEnv):
         act = self._action_tensors(actions)
         self._state, out = self._core_step(self._state, act["aircraft"], act.get("adversary"))
         obs, info = self._numpy_out(out)
+        self._aircraft_obs = obs["aircraft"]
         reward = float(out["reward"][0].to(torch.float32))
         terminated = bool(out["terminated"][0])
         truncated = bool(out["truncated"][0])
@@ -423,6 +439,18 @@ class Cz150ParallelEnv(ParallelEnv):
             self.render()
         return (obs, rewards, dict.fromkeys(agents, terminated),
                 dict.fromkeys(agents, truncated), self._infos(info, agents))
+
+    def state(self) -> np.ndarray:
+        """The global state (``state_space``, float32): the aircraft's current observation
+        followed by the game's hidden variables (Delta_C, steady wind in the path frame, gust,
+        delay; ``channels.PRIVILEGED_NAMES``), what a centralised critic may see in training
+        (``ppo.critic_observation=privileged``); the native TorchRL env's
+        ``("aircraft", "critic_observation")``.
+        """
+        if self._state is None or self._aircraft_obs is None:
+            raise RuntimeError(f"{ENV_NAME}: call reset() before state()")
+        hidden = self.core.privileged(self._state)[0].to(torch.float32).cpu().numpy()
+        return np.concatenate((self._aircraft_obs, hidden)).astype(np.float32)
 
     # ----------------------------------------------------------------- extras
     @property

@@ -12,6 +12,10 @@ key                                shape               meaning
 (group, "done" / "terminated" /    (N, 1, 1)           per-group flags (equal for all groups)
  "truncated")
 (group, "info", key)               (N, 1, ...)         ``INFO_KEYS`` telemetry
+(group, "critic_observation")      (N, 1, obs_dim+13)  only with ``critic_observation=True``:
+                                                       the observation followed by the
+                                                       game's hidden variables
+                                                       (``PRIVILEGED_NAMES``)
 "done" / "terminated" /            (N, 1)              root flags
 "truncated"
 =================================  ==================  =====================================
@@ -65,6 +69,10 @@ class Cz150TorchRLEnv(EnvBase):
         seed: base seed; sub-env i uses ``seed + i``.
         reset_options: fixed ``pattern`` (index or (kappa, gamma)), ``wind`` (3,) NED, ``delay``
             for every reset (evaluation uses per-env tensors instead).
+        critic_observation: also return each group's ``critic_observation``, its observation
+            followed by :meth:`GameCore.privileged` (Delta_C, wind, gust, delay): the input of
+            a centralised critic (``ppo.critic_observation=privileged``; the PettingZoo env's
+            ``state()`` gives the aircraft's).
     """
 
     batch_locked = True
@@ -80,6 +88,7 @@ class Cz150TorchRLEnv(EnvBase):
         seed: int = 0,
         reset_options: Mapping[str, Any] | None = None,
         info_keys: Sequence[str] | None = None,
+        critic_observation: bool = False,
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
@@ -98,6 +107,7 @@ class Cz150TorchRLEnv(EnvBase):
             raise ValueError("every agent has a fixed policy: nothing left to act")
         self.reset_options = dict(reset_options or {})
         self.info_keys = tuple(INFO_KEYS) if info_keys is None else tuple(info_keys)
+        self.critic_observation = bool(critic_observation)
         unknown = set(self.info_keys) - set(INFO_KEYS)
         if unknown:
             raise ValueError(f"unknown info key(s) {sorted(unknown)}; known: {list(INFO_KEYS)}")
@@ -119,10 +129,12 @@ class Cz150TorchRLEnv(EnvBase):
                  for k in self.info_keys},
                 shape=(n, 1),
             )
-            obs[g] = Composite(
-                observation=Bounded(-1.0, 1.0, shape=(n, 1, od), dtype=dt, device=dev),
-                info=info, shape=(n, 1),
-            )
+            entries = {"observation": Bounded(-1.0, 1.0, shape=(n, 1, od), dtype=dt, device=dev),
+                       "info": info}
+            if self.critic_observation:
+                entries["critic_observation"] = Bounded(
+                    -1.0, 1.0, shape=(n, 1, od + self.core.privileged_dim), dtype=dt, device=dev)
+            obs[g] = Composite(entries, shape=(n, 1))
             act[g] = Composite(
                 action=Bounded(-1.0, 1.0, shape=(n, 1, ad), dtype=dt, device=dev), shape=(n, 1)
             )
@@ -182,6 +194,9 @@ class Cz150TorchRLEnv(EnvBase):
                 "done": done.view(n, 1, 1), "terminated": terminated.view(n, 1, 1),
                 "truncated": truncated.view(n, 1, 1),
             }
+            if self.critic_observation:
+                entry["critic_observation"] = torch.cat(
+                    (obs[g], obs["privileged"].to(obs[g].dtype)), -1).to(torch.float32).unsqueeze(1)
             if reward is not None:
                 entry["reward"] = (sign[g] * reward).to(torch.float32).view(n, 1, 1)
             data[g] = new(entry, batch_size=bs1, device=self.device)
@@ -316,6 +331,7 @@ def make_torchrl_env(num_envs: int = 8, device: str | torch.device = "cpu", *,
                      compile_core: bool = False, seed: int = 0,
                      reset_options: Mapping[str, Any] | None = None,
                      info_keys: Sequence[str] | None = None,
+                     critic_observation: bool = False,
                      **options: Any) -> Cz150TorchRLEnv:
     """Build the native batched env; ``options`` are :class:`EnvConfig` fields.
 
@@ -334,4 +350,4 @@ def make_torchrl_env(num_envs: int = 8, device: str | torch.device = "cpu", *,
         raise ValueError("pass either config= or EnvConfig fields, not both")
     return Cz150TorchRLEnv(num_envs, config, aircraft, device, opponents,
                            compile_core=compile_core, seed=seed, reset_options=reset_options,
-                           info_keys=info_keys)
+                           info_keys=info_keys, critic_observation=critic_observation)

@@ -183,6 +183,11 @@ def controller_from_run(run_dir: str | Path, checkpoint: str | int = "final",
         raise ValueError(f"{run_dir}: train.mode={cfg.train.mode} trains no aircraft policy")
     pol, n_iter, path = load_group_policy(run_dir, checkpoint, "aircraft", device, cfg)
     method = METHOD_LABELS.get(cfg.train.mode, cfg.train.mode)
+    members = getattr(pol.net, "members", None)
+    if (run_dir / "ensemble.json").is_file() and members is not None:
+        # python -m cz150_marl.training.ensemble: its config is the first member's, so the
+        # label says it is an ensemble (and per-method tables keep it apart from the members)
+        method = f"{method} ensemble of {len(members)}"
     return Controller(
         name=f"{method}-{n_iter}-s{cfg.seed}", method=method, kind="rl", n_iter=n_iter,
         seed=cfg.seed, run_dir=str(run_dir), checkpoint=str(path), train_mode=cfg.train.mode,

@@ -34,6 +34,8 @@ TRAIN_MODES = {
 
 
 LR_SCHEDULES = ("constant", "linear")
+#: ``ppo.critic_observation``: the group's observation, or it and the game's hidden variables.
+CRITIC_OBSERVATIONS = ("observation", "privileged")
 #: ``train.population_policy``: what a population delivers (cz150_marl.training.population).
 POPULATION_POLICIES = ("best", "ensemble")
 
@@ -63,6 +65,12 @@ class PPOConfig:
             n)||^2`` (CAPS; :func:`cz150_marl.training.models.smoothness_penalty`); 0 (the
             paper) turns it off. smoothness_sigma: the observation noise of that loss, in the
             scaled observation's units.
+        critic_observation: what the critics read: ``observation`` (their group's
+            observation: the paper, SB3) or ``privileged``: the observation followed by the
+            game's hidden variables (Delta_C, steady wind, gust, input delay;
+            :meth:`cz150_marl.envs.core.GameCore.privileged`), an asymmetric actor-critic. Only
+            training reads them; the actors, and so every exported policy, see the
+            observation alone (docs/training.md, "Privileged critic").
 
     The defaults are the training recipe of this project (docs/learning.md); ``ppo=paper``
     (``conf/ppo/paper.yaml``: these defaults with ``gamma`` 0.99) is Table III with SB3's
@@ -87,6 +95,7 @@ class PPOConfig:
     lr_schedule: str = "constant"
     smoothness: float = 0.0
     smoothness_sigma: float = 0.05
+    critic_observation: str = "observation"
 
 
 @dataclass(frozen=True)
@@ -283,6 +292,9 @@ class RunConfig:
         if p.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"ppo.lr_schedule must be one of {LR_SCHEDULES}, got "
                              f"{p.lr_schedule!r}")
+        if p.critic_observation not in CRITIC_OBSERVATIONS:
+            raise ValueError(f"ppo.critic_observation must be one of {CRITIC_OBSERVATIONS}, "
+                             f"got {p.critic_observation!r}")
         if not p.hidden or any(h < 1 for h in p.hidden):
             raise ValueError(f"ppo.hidden must be a non-empty list of positive widths, "
                              f"got {p.hidden!r}")

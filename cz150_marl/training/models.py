@@ -127,11 +127,14 @@ def make_actor(group: str, obs_dim: int, act_dim: int, hidden: tuple[int, ...] =
     )
 
 
-def make_critic(group: str, obs_dim: int, hidden: tuple[int, ...] = (64, 64)) -> ValueOperator:
-    """State-value critic reading (group, "observation") and writing (group, "state_value")."""
+def make_critic(group: str, obs_dim: int, hidden: tuple[int, ...] = (64, 64),
+                in_key: str = "observation") -> ValueOperator:
+    """State-value critic reading (group, in_key) and writing (group, "state_value");
+    ``in_key="critic_observation"`` for a privileged critic (``ppo.critic_observation``).
+    """
     return ValueOperator(
         mlp(obs_dim, 1, hidden, out_gain=1.0),
-        in_keys=[(group, "observation")],
+        in_keys=[(group, in_key)],
         out_keys=[(group, "state_value")],
     )
 

@@ -129,13 +129,19 @@ class Trainer:
             opponents[group] = fixed_policy
         self.opponents = opponents
         self.iteration, self.phase = 0, 0
+        # ppo.critic_observation=privileged: the critics read the observation + hidden variables
+        self.privileged = cfg.ppo.critic_observation == "privileged"
         self.env = self._make_env(_env_seed(cfg.seed, 0))
         p = cfg.ppo
         self.actor, self.critic, self.loss, self.gae, self.optim = {}, {}, {}, {}, {}
         for g in self.env.groups:
             od, ad = self.env.core.obs_dim[g], self.env.core.act_dim[g]
             self.actor[g] = make_actor(g, od, ad, p.hidden, p.log_std_init).to(self.device)
-            self.critic[g] = make_critic(g, od, p.hidden).to(self.device)
+            if self.privileged:
+                self.critic[g] = make_critic(g, od + self.env.core.privileged_dim, p.hidden,
+                                             "critic_observation").to(self.device)
+            else:
+                self.critic[g] = make_critic(g, od, p.hidden).to(self.device)
         for g in self.groups:
             loss = ClipPPOLoss(
                 self.actor[g], self.critic[g], clip_epsilon=p.clip_epsilon,
@@ -174,7 +180,8 @@ class Trainer:
         cfg = self.cfg
         return Cz150TorchRLEnv(cfg.train.n_envs, cfg.train_env, cfg.aircraft, self.device,
                                opponents=self.opponents, compile_core=cfg.train.compile_env,
-                               seed=seed, info_keys=("path_error",))
+                               seed=seed, info_keys=("path_error",),
+                               critic_observation=self.privileged)
 
     def _adversary_envs(self) -> int:
         """Envs in which the adversary acts in the aircraft's phase (``train.adversary_share``)."""
@@ -261,7 +268,8 @@ class Trainer:
         p = self.cfg.ppo
         reg = (smoothness_penalty(policy_net(self.actor[g]), p.smoothness, p.smoothness_sigma)
                if p.smoothness > 0 else None)
-        return make(self.loss[g], self.optim[g], g, p.max_grad_norm, split, reg)
+        return make(self.loss[g], self.optim[g], g, p.max_grad_norm, split, reg,
+                    self.privileged)
 
     # ---------------------------------------------------------------- updates
     def learning_rate(self) -> float:
@@ -288,7 +296,7 @@ class Trainer:
             self.gae[g](batch)
         # Only what ClipPPOLoss reads: indexing the full rollout (next states, infos, the other
         # group) per minibatch would dominate the update.
-        keys = loss_keys(g)
+        keys = loss_keys(g, self.privileged)
         data = batch.reshape(-1).select(*keys).contiguous()
         n = data.shape[0]
         mbs = p.minibatch_size
@@ -455,7 +463,9 @@ class Trainer:
     def init_weights(self, source: str | Path) -> list[str]:
         """``train.init_from``: copy the actor and critic weights of every group that both
         this run and the checkpoint ``source`` (a ``.pt`` file or a run directory) have;
-        returns those groups. Optimiser state, iteration and random streams stay fresh.
+        returns those groups. Optimiser state, iteration and random streams stay fresh. A
+        source critic without the hidden variables widens into this run's privileged critic
+        (:meth:`_widened_critic`).
         """
         path = Path(source)
         if path.is_dir():
@@ -476,12 +486,32 @@ class Trainer:
         try:
             for g in groups:
                 self.actor[g].load_state_dict(blob["actor"][g])
-                self.critic[g].load_state_dict(blob["critic"][g])
+                self.critic[g].load_state_dict(self._widened_critic(g, blob["critic"][g]))
         except RuntimeError as exc:
             raise ValueError(f"train.init_from={source}: its networks do not fit this run's "
                              f"(observation layout or ppo.hidden differ): {exc}") from exc
         log.info("initialised %s from %s", ", ".join(groups), path)
         return groups
+
+    def _widened_critic(self, g: str, state: dict[str, torch.Tensor]
+                        ) -> dict[str, torch.Tensor]:
+        """A source critic that reads the observation alone, fitted to this run's privileged
+        critic (``ppo.critic_observation=privileged``): its first layer's weights on the
+        hidden variables start at zero, so the warm-started critic gives the source's values
+        and learns to use them. Any other state dict is returned as it is.
+        """
+        if not self.privileged:
+            return state
+        own = self.critic[g].state_dict()
+        od = self.env.core.obs_dim[g]
+        out = dict(state)
+        for k, w in state.items():
+            want = own.get(k)
+            if (want is not None and w.dim() == 2 and want.dim() == 2
+                    and w.shape[0] == want.shape[0] and w.shape[1] == od
+                    and want.shape[1] == od + self.env.core.privileged_dim):
+                out[k] = torch.cat((w, w.new_zeros(w.shape[0], want.shape[1] - od)), dim=1)
+        return out
 
     def save_policies(self) -> None:
         meta = {"config": self.cfg.to_dict(), "iteration": self.iteration}

@@ -37,9 +37,12 @@ LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_tar
 UpdateStep = Callable[..., tuple[torch.Tensor, ...]]
 
 
-def loss_keys(group: str) -> list[tuple[str, str]]:
-    """The nested keys ``(group, k)`` for ``k`` in :data:`LOSS_KEYS`."""
-    return [(group, k) for k in LOSS_KEYS]
+def loss_keys(group: str, privileged: bool = False) -> list[tuple[str, str]]:
+    """The nested keys ``(group, k)`` for ``k`` in :data:`LOSS_KEYS`, and ``(group,
+    "critic_observation")`` last when the critic reads it (``privileged``).
+    """
+    keys = [(group, k) for k in LOSS_KEYS]
+    return keys + [(group, "critic_observation")] if privileged else keys
 
 
 Regularizer = Callable[[torch.Tensor], torch.Tensor]
@@ -74,7 +77,8 @@ def _clip_parts(n: int, split: int | None) -> list[slice]:
 
 def eager_update_step(loss: ClipPPOLoss, optim: torch.optim.Adam, group: str,
                       max_grad_norm: float, split: int | None = None,
-                      regularizer: Regularizer | None = None) -> UpdateStep:
+                      regularizer: Regularizer | None = None,
+                      privileged: bool = False) -> UpdateStep:
     """The minibatch step as backward + ``clip_grad_norm_`` + ``Adam.step`` (module docstring).
 
     ``split``: clip the first ``split`` parameters (the actor's) and the rest (the critic's)
@@ -82,8 +86,10 @@ def eager_update_step(loss: ClipPPOLoss, optim: torch.optim.Adam, group: str,
     norm (SB3). The reported gradient norm is always the total norm before clipping.
     ``regularizer``: an extra loss term of the minibatch's observations, added to ClipPPOLoss's
     (``ppo.smoothness``: :func:`cz150_marl.training.models.smoothness_penalty`).
+    ``privileged``: the minibatch also carries the critic's ``critic_observation``
+    (:func:`loss_keys`).
     """
-    keys = loss_keys(group)
+    keys = loss_keys(group, privileged)
     params = [p for grp in optim.param_groups for p in grp["params"]]
     parts = _clip_parts(len(params), split)
 
@@ -120,21 +126,24 @@ def init_adam_state(optim: torch.optim.Adam) -> None:
 
 def compiled_update_step(loss: ClipPPOLoss, optim: torch.optim.Adam, group: str,
                          max_grad_norm: float, split: int | None = None,
-                         regularizer: Regularizer | None = None) -> UpdateStep:
+                         regularizer: Regularizer | None = None,
+                         privileged: bool = False) -> UpdateStep:
     """The minibatch step as one compiled graph (module docstring).
 
     The optimizer must be a single-group ``torch.optim.Adam`` without weight decay, amsgrad,
     fused or capturable; its hyperparameters are read at compile time (changing ``lr`` later
     recompiles). Falls back to :func:`eager_update_step` if this torch lacks dynamo's
-    ``trace_autograd_ops``. ``split`` and ``regularizer`` as in :func:`eager_update_step`.
+    ``trace_autograd_ops``. ``split``, ``regularizer`` and ``privileged`` as in
+    :func:`eager_update_step`.
     """
     from torch.optim.adam import adam as functional_adam
 
     if not hasattr(torch._dynamo.config, "trace_autograd_ops"):
-        return eager_update_step(loss, optim, group, max_grad_norm, split, regularizer)
+        return eager_update_step(loss, optim, group, max_grad_norm, split, regularizer,
+                                 privileged)
     if len(optim.param_groups) != 1 or optim.param_groups[0]["weight_decay"]:
         raise ValueError("compiled_update_step needs one Adam param group, no weight decay")
-    keys = loss_keys(group)
+    keys = loss_keys(group, privileged)
     grp = optim.param_groups[0]
     params = list(grp["params"])
     parts = _clip_parts(len(params), split)

@@ -125,3 +125,35 @@ def test_whole_truncated_episode_and_next_start_match():
     assert len(episodes[i]) == 2 and len(episodes[i][1]["steps"]) == 10
     pz = parallel_env(**options)
     assert replay_pettingzoo(pz, i, table, episodes[i]) == n_steps + 10
+
+
+@pytest.mark.slow
+def test_state_is_the_native_critic_observation():
+    """``state()`` of the PettingZoo env == the native env's ("aircraft", "critic_observation"),
+    at resets, steps and across the native auto-reset."""
+    env = make_torchrl_env(N_ENVS, seed=SEED, uncertainty="adversarial", critic_observation=True)
+    table = action_table(env.groups, 400, {"aircraft": 1.0, "adversary": 1.0})
+    td = env.reset()
+    key = ("aircraft", "critic_observation")
+    states = [[[td[key][i, 0].numpy().copy()]] for i in range(N_ENVS)]  # [env][episode][t]
+    for _ in range(400):
+        for g in env.groups:
+            a = [table[g][i, (len(states[i]) - 1) % 2, len(states[i][-1]) - 1]
+                 for i in range(N_ENVS)]
+            td[g, "action"] = torch.from_numpy(np.stack(a)).unsqueeze(1)
+        out, td = env.step_and_maybe_reset(td)
+        for i in range(N_ENVS):
+            states[i][-1].append(out["next"][key][i, 0].numpy().copy())
+            if out["next", "done"][i, 0]:
+                states[i].append([td[key][i, 0].numpy().copy()])
+        if all(len(s) >= 2 and len(s[1]) > 20 for s in states):
+            break
+    pz = parallel_env(uncertainty="adversarial")
+    for i in range(N_ENVS):
+        assert len(states[i]) >= 2, f"env {i} did not finish its first episode"
+        for e, episode in enumerate(states[i][:2]):
+            pz.reset(seed=SEED + i) if e == 0 else pz.reset()
+            assert np.array_equal(pz.state(), episode[0]), f"env {i} episode {e}: reset state"
+            for t, want in enumerate(episode[1:]):
+                pz.step({g: table[g][i, e, t] for g in pz.agents})
+                assert np.array_equal(pz.state(), want), f"env {i} episode {e} step {t}"

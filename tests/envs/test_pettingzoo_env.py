@@ -13,7 +13,7 @@ import torch
 from pettingzoo.test import parallel_api_test
 
 import cz150_marl
-from cz150_marl.envs.channels import KAPPA_SCALE, REWARD_TERMS
+from cz150_marl.envs.channels import KAPPA_SCALE, PRIVILEGED_NAMES, REWARD_TERMS
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.envs.pettingzoo_env import Cz150ParallelEnv, parallel_env, space_tables
 from cz150_marl.envs.torchrl_env import INFO_KEYS
@@ -287,6 +287,29 @@ def test_reset_options_fix_pattern_wind_delay():
     env.game_state["s"][0] = t1.s_start + 5.0  # > window_back past the start of T1
     obs, *_ = env.step({a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents})
     assert obs["aircraft"][25] == pytest.approx(-0.012 / KAPPA_SCALE)
+
+
+def test_state_is_the_observation_and_the_hidden_variables():
+    env = parallel_env()
+    with pytest.raises(RuntimeError, match="reset"):
+        env.state()
+    obs, _ = env.reset(seed=3, options={"wind": (0.0, 4.0, 0.0), "delay": 1})
+    for _ in range(5):
+        obs, _, _, _, infos = env.step(random_actions(env, np.random.default_rng(1), 1.0))
+    state = env.state()
+    od = env.observation_space("aircraft").shape[0]
+    assert state.dtype == np.float32 and env.state_space.contains(state)
+    assert np.array_equal(state[:od], obs["aircraft"])
+    hidden = dict(zip(PRIVILEGED_NAMES, state[od:], strict=True))
+    # Delta_C as the adversary observes it, from the same state
+    assert np.allclose(state[od:od + 6], obs["adversary"][13:19], atol=1e-6)
+    assert hidden["delay"] == 1.0
+    # a 4 m/s east wind in the path frame of the first (northbound) straight: from the left
+    ref = env.core.bank.lookup(env.game_state["pattern"], env.game_state["s"])
+    course = float(ref.course[0])
+    assert hidden["wind_cross"] == pytest.approx(0.4 * np.cos(course), abs=1e-5)
+    assert hidden["wind_along"] == pytest.approx(0.4 * np.sin(course), abs=1e-5)
+    assert hidden["wind_down"] == 0.0
 
 
 # ---------------------------------------------------------------------- render

@@ -32,7 +32,10 @@ def test_the_ensemble_flies_the_mean_of_its_members(runs: list[Path], tmp_path) 
     torch.testing.assert_close(pol(obs), (members[0](obs) + members[1](obs)) / 2)
     info = json.loads((out / "ensemble.json").read_text())
     assert [m["checkpoint"] for m in info["members"]] == ["last", "final"]
-    controller_from_run(out)  # evaluation reads it as a run
+    # evaluation reads it as a run, labelled as an ensemble (not as its first member)
+    c = controller_from_run(out)
+    assert c.method == "Stochastic ensemble of 2"
+    assert controller_from_run(runs[0]).method == "Stochastic"
     # an ensemble can be a member: its members are taken over (3 nets)
     again = build_ensemble(tmp_path / "ens2", [str(out), str(runs[0])])
     assert len(load_group_policy(again, "final", "aircraft")[0].net.members) == 3
