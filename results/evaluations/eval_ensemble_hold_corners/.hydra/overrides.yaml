@@ -1,0 +1,7 @@
+- runs=[results/runs/ensemble_hold_corners]
+- baselines=[]
+- conditions=[stochastic,adversarial]
+- adversary.run=results/runs/adversary_vs_uic
+- figures=false
+- progress=false
+- example.enabled=false

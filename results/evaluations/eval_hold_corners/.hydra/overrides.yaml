@@ -1,0 +1,7 @@
+- runs=[results/runs/hold_corners_s0,results/runs/hold_corners_s1,results/runs/hold_corners_s2,results/runs/hold_corners_airspeed_s0,results/runs/hold_corners_airspeed_s1,results/runs/hold_corners_airspeed_s2]
+- baselines=[uic]
+- checkpoint=iter_0200
+- conditions=[stochastic,adversarial]
+- adversary.run=results/runs/adversary_vs_uic
+- progress=false
+- example.enabled=false
