@@ -102,6 +102,12 @@ INFO_KEYS: dict[str, tuple[int, ...]] = {
 END_CAUSES = ("nonfinite", "path_error", "airspeed_low", "airspeed_high", "roll", "pitch")
 
 
+def _path_frame(v: torch.Tensor, course: torch.Tensor) -> torch.Tensor:
+    """NED vectors (B, 3) in the path frame of a reference course (along, cross right +, down)."""
+    c, s = torch.cos(course), torch.sin(course)
+    return torch.stack((c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]), dim=-1)
+
+
 def info_from_out(out: Mapping[str, torch.Tensor], dtype: torch.dtype,
                   keys: Sequence[str] = tuple(INFO_KEYS)) -> dict[str, torch.Tensor]:
     """Collect the ``keys`` (default all ``INFO_KEYS``) of a core step output as float tensors."""
@@ -371,9 +377,7 @@ class GameCore:
         if noisy:
             v = v + self.gps_velocity_std * rng.normal(state["key"], state["t"], rng.CH_GPS, 3,
                                                        self.dtype)
-        c, s = torch.cos(ref.course), torch.sin(ref.course)
-        return torch.stack((c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]),
-                           dim=-1)
+        return _path_frame(v, ref.course)
 
     def privileged(self, state: dict[str, torch.Tensor], ref: Any = None) -> torch.Tensor:
         """The game's hidden variables for a centralised critic (B, 13), in [-1, 1]
@@ -385,10 +389,7 @@ class GameCore:
         """
         if ref is None:
             ref = self.bank.lookup(state["pattern"], state["s"])
-        w = state["wind"]
-        c, s = torch.cos(ref.course), torch.sin(ref.course)
-        wind = torch.stack((c * w[:, 0] + s * w[:, 1], -s * w[:, 0] + c * w[:, 1], w[:, 2]),
-                           dim=-1)
+        wind = _path_frame(state["wind"], ref.course)
         delay = state["delay"].to(self.dtype).unsqueeze(-1) / max(1, self.max_delay)
         out = torch.cat((
             self.process.normalise(state["delta_c"]),
@@ -428,8 +429,7 @@ class GameCore:
             ``gamma`` (B,), and with the ground velocity its raw ``ground_velocity_error``
             (B, 3) [m/s]; with ``env.integral_channels`` the filtered errors ``integral_error``
             (B, I) (the state's ``integ``: filtered up to the previous step, so a step's own
-            error enters the next observation); ``privileged`` (B, 13), the hidden variables
-            a centralised critic may see (:meth:`privileged`).
+            error enters the next observation).
         """
         err, _, ref = self._errors(state, noisy=True)
         e = self.scaled_errors(err)
@@ -462,7 +462,6 @@ class GameCore:
             "cmd_ref": ref.delta_cmd,
             "kappa": ref.kappa,
             "gamma": ref.gamma,
-            "privileged": self.privileged(state, ref),
             **extra,
         }
 

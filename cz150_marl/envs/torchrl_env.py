@@ -187,6 +187,9 @@ class Cz150TorchRLEnv(EnvBase):
         sign = {"aircraft": 1.0, "adversary": -1.0}
         bs1, bs = torch.Size((n, 1)), torch.Size((n,))
         info_src = {k: v.unsqueeze(1) for k, v in info.items()}
+        # from the current state, which every env's observation belongs to (after a partial
+        # reset too: the envs not reset kept theirs since the step)
+        hidden = self.core.privileged(self._state) if self.critic_observation else None
         for g in self.groups:
             entry = {
                 "observation": obs[g].to(torch.float32).unsqueeze(1),
@@ -194,9 +197,9 @@ class Cz150TorchRLEnv(EnvBase):
                 "done": done.view(n, 1, 1), "terminated": terminated.view(n, 1, 1),
                 "truncated": truncated.view(n, 1, 1),
             }
-            if self.critic_observation:
+            if hidden is not None:
                 entry["critic_observation"] = torch.cat(
-                    (obs[g], obs["privileged"].to(obs[g].dtype)), -1).to(torch.float32).unsqueeze(1)
+                    (obs[g], hidden.to(obs[g].dtype)), -1).to(torch.float32).unsqueeze(1)
             if reward is not None:
                 entry["reward"] = (sign[g] * reward).to(torch.float32).view(n, 1, 1)
             data[g] = new(entry, batch_size=bs1, device=self.device)

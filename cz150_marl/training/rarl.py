@@ -137,11 +137,9 @@ class Trainer:
         for g in self.env.groups:
             od, ad = self.env.core.obs_dim[g], self.env.core.act_dim[g]
             self.actor[g] = make_actor(g, od, ad, p.hidden, p.log_std_init).to(self.device)
-            if self.privileged:
-                self.critic[g] = make_critic(g, od + self.env.core.privileged_dim, p.hidden,
-                                             "critic_observation").to(self.device)
-            else:
-                self.critic[g] = make_critic(g, od, p.hidden).to(self.device)
+            extra, key = ((self.env.core.privileged_dim, "critic_observation") if self.privileged
+                          else (0, "observation"))
+            self.critic[g] = make_critic(g, od + extra, p.hidden, key).to(self.device)
         for g in self.groups:
             loss = ClipPPOLoss(
                 self.actor[g], self.critic[g], clip_epsilon=p.clip_epsilon,
