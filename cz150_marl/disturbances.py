@@ -65,6 +65,8 @@ class DisturbanceConfig:
             order (rad/s, m/s, rad, m, m/s^2).
         gps_velocity_std: standard deviations of the GPS ground-velocity noise, north, east,
             down [m/s] (only observed with ``env.observation="ground_velocity"``).
+        air_data_std: standard deviations of the air-data probe's angle of attack and sideslip
+            [rad] (1 deg each; only observed with ``env.air_data``).
         max_delay: maximum input delay [steps]; each episode draws 0..max_delay uniformly.
     """
 
@@ -80,11 +82,14 @@ class DisturbanceConfig:
         default=(0.01, 0.01, 0.01, 2.0, 0.01, 0.01, 0.1, 0.03, 0.03, 0.01, 0.03, 0.03, 0.03)
     )
     gps_velocity_std: tuple[float, float, float] = (0.1, 0.1, 0.2)
+    air_data_std: tuple[float, float] = (0.0175, 0.0175)
     max_delay: int = 1
 
     def __post_init__(self) -> None:
         if len(self.gps_velocity_std) != 3 or any(s < 0 for s in self.gps_velocity_std):
             raise ValueError("disturbances.gps_velocity_std needs 3 non-negative values")
+        if len(self.air_data_std) != 2 or not all(s >= 0 for s in self.air_data_std):
+            raise ValueError("disturbances.air_data_std needs 2 non-negative values")
         lo, hi = self.wind_speed
         if not 0 <= lo <= hi:
             raise ValueError(f"disturbances.wind_speed must satisfy 0 <= min <= max, got {lo, hi}")

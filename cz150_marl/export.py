@@ -17,7 +17,9 @@ observation (input)    (N, 27+)    *physical* aircraft observation, channels in 
                                    rad, rev/s], control margin (4) [-], kappa [1/m], gamma
                                    [rad]; with ``ground_velocity`` (the default) also the
                                    GPS ground-velocity error in the path frame (3) [m/s];
-                                   then the filtered errors of ``env.integral_channels``
+                                   then the filtered errors of ``env.integral_channels``;
+                                   with ``env.air_data`` last the measured angle of attack
+                                   and sideslip (2) [rad]
 action                 (N, 4)      the policy mean in normalised units (unclipped), float32
 delta_cmd_offset       (N, 4)      float64: delta_cmd - delta_cmd_ref [rad, rad, rad,
                                    rev/s], exactly what the simulator applies:
@@ -74,7 +76,6 @@ from cz150_marl.envs.channels import (
     KAPPA_SCALE,
     TRACKING_NAMES,
     TRACKING_UNITS,
-    aircraft_obs_names,
 )
 from cz150_marl.envs.core import GameCore
 from cz150_marl.evaluation.trials import Controller
@@ -271,7 +272,7 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
         raise ExportError(f"{run_dir}: train.mode={cfg.train.mode} trains no aircraft policy")
     path = resolve_checkpoint(run_dir, checkpoint, "aircraft")
     blob = load_file(path)  # ValueError naming the file if missing / corrupt
-    od = len(aircraft_obs_names(cfg.env.observation, cfg.env.integral_channels))
+    od = len(cfg.env.aircraft_obs_names)
     ad = S.COMMAND_DIM
     hidden = tuple(cfg.ppo.hidden)
     adversary = None
@@ -328,6 +329,9 @@ def observation_normaliser(core: GameCore) -> tuple[torch.Tensor, torch.Tensor]:
     if core.integral_index:
         offset = torch.cat((offset, zeros(len(core.integral_index))))
         scale = torch.cat((scale, core.integral_scale.to(f)))
+    if core.observe_air_data:
+        offset = torch.cat((offset, zeros(2)))
+        scale = torch.cat((scale, core.air_data_scale.to(f)))
     return offset.to(f), scale.to(f)
 
 
@@ -659,6 +663,10 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         units.append(TRACKING_UNITS[i] if mode == "filter" else f"({TRACKING_UNITS[i]}) s")
         desc.append(f"{what} {TRACKING_NAMES[i]}: {update}, m_0 = 0 at the episode start; the "
                     f"observation at step k is m_k (it lags the error by one step)")
+    if core.observe_air_data:
+        units += ["rad", "rad"]
+        desc += ["angle of attack alpha of the air-data probe (measured, not an error)",
+                 "sideslip beta of the air-data probe (measured, not an error)"]
     channels = [
         {"index": i, "name": n, "unit": u, "offset": float(o), "scale": float(s),
          "description": d}

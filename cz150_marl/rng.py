@@ -29,6 +29,7 @@ CH_DWELL = 54  # dwell process: phases +0..5, pick +6 (step -1); signs +0..5 (st
 CH_RESET = 64  # reset draws: wind +0..1, pattern/delay +2..3, offsets +8..31, Delta_C_0 +32..37,
 #                Dryden +40..49
 N_RESET = 50  # channels of the reset block
+CH_AIRDATA = CH_RESET + N_RESET  # 2 normals (air-data probe: alpha, beta)
 
 
 def _mul32(h: torch.Tensor, c: int) -> torch.Tensor:

@@ -22,10 +22,11 @@ from cz150_marl import export as E
 ROOT = Path(__file__).resolve().parents[1]
 DEPLOY_REASON = "the 'deploy' extra is not installed: pip install 'cz150-marl[deploy]'"
 #: The smoke run observes what the quick recipe observes (the 30 default channels, then the
-#: filtered errors, softsign-squashed), so the export is checked on the larger layout.
+#: filtered errors, softsign-squashed) and the air data after them, so the export is checked
+#: on the largest layout.
 CHANNELS = ("V_r", "cross", "down")
 RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]",
-              "env.obs_squash=softsign")
+              "env.obs_squash=softsign", "env.air_data=true")
 
 
 def _need_deploy() -> None:
@@ -62,7 +63,7 @@ def test_checkpoint_and_policy_file_give_the_same_policy(run_dir):
     a = E.load_run(run_dir)  # policies/aircraft.pt
     b = E.load_run(run_dir, "checkpoints/last.pt")
     assert a.checkpoint.name == "aircraft.pt" and b.checkpoint.name == "last.pt"
-    x = torch.randn(16, 33).clamp(-1, 1)
+    x = torch.randn(16, 35).clamp(-1, 1)
     with torch.no_grad():
         assert torch.equal(a.aircraft.mean(x), b.aircraft.mean(x))
     assert b.adversary is not None and a.config_hash == b.config_hash
@@ -152,9 +153,11 @@ def test_export_parity_and_sidecar(exported, run_dir):
     names = [c["name"] for c in side["input"]["channels"]]
     from cz150_marl.envs.channels import aircraft_obs_names
 
-    assert names == list(aircraft_obs_names("ground_velocity", CHANNELS))
-    assert names[-3:] == ["int_V_r", "int_cross", "int_down"]
-    assert [c["scale"] for c in side["input"]["channels"][-3:]] == [2.0, 2.0, 2.0]
+    assert names == list(aircraft_obs_names("ground_velocity", CHANNELS, air_data=True))
+    assert names[-5:] == ["int_V_r", "int_cross", "int_down", "alpha", "beta"]
+    assert [c["scale"] for c in side["input"]["channels"][-5:]] == pytest.approx(
+        [2.0, 2.0, 2.0, 0.35, 0.35])
+    assert [c["unit"] for c in side["input"]["channels"][-2:]] == ["rad", "rad"]
     assert side["error_filter"]["channels"] == list(CHANNELS)
     assert side["error_filter"]["tau_s"] == 5.0 and side["input"]["obs_squash"] == "softsign"
     assert side["error_filter"]["mode"] == "filter"

@@ -12,7 +12,8 @@ from cz150_marl.physics.state import DELTA_C_NAMES
 
 __all__ = ["TRACKING_NAMES", "TRACKING_SCALE", "WIDE_TRACKING_SCALE", "TRACKING_UNITS",
            "AIRCRAFT_OBS_NAMES", "PRIVILEGED_NAMES", "PRIVILEGED_SCALE",
-           "GROUND_VELOCITY_NAMES", "GROUND_VELOCITY_SCALE", "OBSERVATIONS",
+           "GROUND_VELOCITY_NAMES", "GROUND_VELOCITY_SCALE", "AIR_DATA_NAMES", "AIR_DATA_SCALE",
+           "OBSERVATIONS",
            "aircraft_obs_names", "ADVERSARY_OBS_NAMES", "REWARD_TERMS", "KAPPA_SCALE",
            "GAMMA_SCALE"]
 
@@ -41,6 +42,14 @@ AIRCRAFT_OBS_NAMES = (
 #: down; the cross-track entry is the cross-track drift rate.
 GROUND_VELOCITY_NAMES = ("vel_along", "vel_cross", "vel_down")
 GROUND_VELOCITY_SCALE = (5.0, 5.0, 5.0)
+#: Air data (``env.air_data``): angle of attack and sideslip from an air-data probe (vanes or a
+#: five-hole probe), measured, not errors: the aircraft's own alpha and beta [rad]. The CZ-150's
+#: pitching moment has a cubic alpha term (cm_alpha3), so past about 15 deg the airframe is
+#: statically unstable in pitch; Delta_C_Z and Delta_C_M move the trim alpha toward that
+#: region, and no other channel says how close it is (docs/learning.md, section 5).
+AIR_DATA_NAMES = ("alpha", "beta")
+#: Scales of the air-data channels [rad] (squashed as the errors are).
+AIR_DATA_SCALE = (0.35, 0.35)
 #: The hidden variables of the game a centralised critic may see (``ppo.critic_observation=
 #: privileged``, docs/training.md): Delta_C over its amplitude box, the steady wind in the path
 #: frame (along-track, cross-track right +, down), the body-axis Dryden gust and the input
@@ -55,9 +64,12 @@ OBSERVATIONS = ("paper", "ground_velocity")
 
 
 def aircraft_obs_names(observation: str = "paper",
-                       integral_channels: tuple[str, ...] = ()) -> tuple[str, ...]:
+                       integral_channels: tuple[str, ...] = (),
+                       air_data: bool = False) -> tuple[str, ...]:
     """Channel names of the aircraft observation for an ``env.observation`` layout, followed
-    by ``int_<name>`` for each of ``env.integral_channels`` (the filtered tracking errors).
+    by ``int_<name>`` for each of ``env.integral_channels`` (the filtered tracking errors) and,
+    with ``env.air_data``, the measured ``alpha`` and ``beta`` (always last, so a policy
+    trained without them widens with zero weights: docs/training.md, "Warm starts").
     """
     if observation == "paper":
         names = AIRCRAFT_OBS_NAMES
@@ -65,7 +77,8 @@ def aircraft_obs_names(observation: str = "paper",
         names = AIRCRAFT_OBS_NAMES + tuple(f"err_{n}" for n in GROUND_VELOCITY_NAMES)
     else:
         raise ValueError(f"env.observation must be one of {OBSERVATIONS}, got {observation!r}")
-    return names + tuple(f"int_{n}" for n in integral_channels)
+    names = names + tuple(f"int_{n}" for n in integral_channels)
+    return names + (AIR_DATA_NAMES if air_data else ())
 
 
 ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + DELTA_C_NAMES

@@ -12,7 +12,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cz150_marl.disturbances import DisturbanceConfig
-from cz150_marl.envs.channels import GROUND_VELOCITY_SCALE, TRACKING_NAMES, TRACKING_SCALE
+from cz150_marl.envs.channels import (
+    AIR_DATA_SCALE,
+    GROUND_VELOCITY_SCALE,
+    TRACKING_NAMES,
+    TRACKING_SCALE,
+    aircraft_obs_names,
+)
 from cz150_marl.paths import GAMMA_REF, K_REF
 from cz150_marl.uncertainty import MODES
 
@@ -102,6 +108,10 @@ class EnvConfig:
         observation: the aircraft's observation layout: "ground_velocity" (default; the
             paper's 27 channels plus the GPS ground-velocity error in the path frame, see
             docs/learning.md for why) or "paper" (the paper's 27 channels).
+        air_data: the aircraft also observes its measured angle of attack and sideslip
+            (an air-data probe; noise ``disturbances.air_data_std``), channels ``alpha`` and
+            ``beta`` after all others, divided by ``air_data_scale`` [rad] and squashed as the
+            errors are (default off, as the paper; docs/learning.md, section 5).
         integral_channels: tracking-error channels (names of ``TRACKING_NAMES``, e.g.
             ``("V_r", "cross", "down")``) whose on-board low-pass filtered value the aircraft
             also observes (channels ``int_<name>`` after the layout's; default none, as the
@@ -154,6 +164,8 @@ class EnvConfig:
     observation: str = "ground_velocity"
     tracking_scale: tuple[float, ...] = TRACKING_SCALE
     ground_velocity_scale: tuple[float, float, float] = GROUND_VELOCITY_SCALE
+    air_data: bool = False
+    air_data_scale: tuple[float, float] = AIR_DATA_SCALE
     integral_channels: tuple[str, ...] = ()
     integral_tau: float = 5.0
     integral_mode: str = "filter"
@@ -189,6 +201,11 @@ class EnvConfig:
         if len(self.ground_velocity_scale) != 3 or not all(s > 0
                                                            for s in self.ground_velocity_scale):
             raise ValueError("env.ground_velocity_scale needs 3 positive values")
+        if not isinstance(self.air_data, bool):
+            raise ValueError(f"env.air_data must be true or false, got {self.air_data!r}")
+        if len(self.air_data_scale) != 2 or not all(s > 0 and math.isfinite(s)
+                                                    for s in self.air_data_scale):
+            raise ValueError("env.air_data_scale needs 2 positive values")
         unknown = [c for c in self.integral_channels if c not in TRACKING_NAMES]
         if unknown or len(set(self.integral_channels)) != len(self.integral_channels):
             raise ValueError(f"env.integral_channels must be distinct names of {TRACKING_NAMES}, "
@@ -238,6 +255,13 @@ class EnvConfig:
             return tuple(self.integral_scale)
         return tuple(self.tracking_scale[TRACKING_NAMES.index(c)] for c in self.integral_channels)
 
+    @property
+    def aircraft_obs_names(self) -> tuple[str, ...]:
+        """The aircraft observation's channel names under this config (its layout, filtered
+        errors and air data: :func:`cz150_marl.envs.channels.aircraft_obs_names`).
+        """
+        return aircraft_obs_names(self.observation, self.integral_channels, self.air_data)
+
     def replace(self, **changes: Any) -> EnvConfig:
         return dataclasses.replace(self, **changes)
 
@@ -266,8 +290,8 @@ class EnvConfig:
 #: sensors), not the world: the same trial under two settings of these flies the same physics
 #: with the same random numbers.
 OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
-                      "integral_channels", "integral_tau", "integral_mode", "integral_scale",
-                      "obs_squash")
+                      "air_data", "air_data_scale", "integral_channels", "integral_tau",
+                      "integral_mode", "integral_scale", "obs_squash")
 #: The aircraft policy's whole interface: its observation and the action-to-command map
 #: (``action_half_range``). Like the observation, the map changes no random number: a trial
 #: flies the same world under any setting of these.

@@ -63,7 +63,9 @@ from cz150_marl.envs.config import EnvConfig
 from cz150_marl.paths import PathBank, default_patterns
 from cz150_marl.physics import command_limits, loads, rk4_step
 from cz150_marl.physics import state as S
+from cz150_marl.physics.airdata import air_data as _air_data
 from cz150_marl.physics.airdata import body_to_ned
+from cz150_marl.physics.dynamics import relative_velocity
 from cz150_marl.uncertainty import UncertaintyProcess
 
 __all__ = [
@@ -159,6 +161,10 @@ class GameCore:
         self.ground_velocity_scale = torch.tensor(cfg.ground_velocity_scale, dtype=dt,
                                                   device=self.device)
         self.observe_ground_velocity = cfg.observation == "ground_velocity"
+        astd = dcfg.air_data_std if dcfg.sensor_noise else (0.0, 0.0)
+        self.air_data_std = torch.tensor(astd, dtype=dt, device=self.device)
+        self.air_data_scale = torch.tensor(cfg.air_data_scale, dtype=dt, device=self.device)
+        self.observe_air_data = bool(cfg.air_data)
         self.track_scale = torch.tensor(cfg.tracking_scale, dtype=dt, device=self.device)
         rc = cfg.reward
         self.k1 = torch.tensor([rc.k1_rates] * 3 + [rc.k1_attitude] * 3 + [rc.k1_position] * 3,
@@ -177,7 +183,7 @@ class GameCore:
         self._integral_gain = cfg.dt / cfg.integral_tau
         # leaky integral: m + dt (e - m / tau) = m + (dt / tau) (tau e - m), the filter of tau e
         self._integral_input = cfg.integral_tau if cfg.integral_mode == "leaky" else 1.0
-        self.aircraft_obs_names = aircraft_obs_names(cfg.observation, cfg.integral_channels)
+        self.aircraft_obs_names = cfg.aircraft_obs_names
         self.obs_dim = {"aircraft": len(self.aircraft_obs_names),
                         "adversary": len(ADVERSARY_OBS_NAMES)}
         self.privileged_dim = len(PRIVILEGED_NAMES)
@@ -379,6 +385,20 @@ class GameCore:
                                                        self.dtype)
         return _path_frame(v, ref.course)
 
+    def air_data(self, state: dict[str, torch.Tensor], noisy: bool) -> torch.Tensor:
+        """Angle of attack and sideslip (B, 2) [rad] of the air-relative velocity (steady wind
+        and gust included), as an air-data probe measures them: with ``noisy`` plus the probe
+        noise (``disturbances.air_data_std``, its own random channel, so switching the option
+        changes no other draw).
+        """
+        x = state["x"]
+        _, alpha, beta = _air_data(relative_velocity(x, state["wind"], self.gust(state)))
+        ab = torch.stack((alpha, beta), dim=-1)
+        if noisy:
+            ab = ab + self.air_data_std * rng.normal(state["key"], state["t"], rng.CH_AIRDATA, 2,
+                                                     self.dtype)
+        return ab
+
     def privileged(self, state: dict[str, torch.Tensor], ref: Any = None) -> torch.Tensor:
         """The game's hidden variables for a centralised critic (B, 13), in [-1, 1]
         (``PRIVILEGED_NAMES``): Delta_C over its amplitude box, the steady wind in the path
@@ -451,6 +471,10 @@ class GameCore:
         if self.integral_index:
             parts.append(self.squash(state["integ"] / self.integral_scale))
             extra["integral_error"] = state["integ"]
+        if self.observe_air_data:
+            ab = self.air_data(state, noisy=True)
+            parts.append(self.squash(ab / self.air_data_scale))
+            extra["air_data"] = ab
         obs_air = torch.cat(parts, dim=-1)
         obs_adv = torch.cat((e, self.process.normalise(state["delta_c"])), dim=-1)
         true_pos_err = state["x"][:, S.POS] - ref.position
@@ -469,7 +493,8 @@ class GameCore:
                         obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """The aircraft observation in physical units (B, obs_dim), before scaling: tracking
         error, delta_cmd_ref, delta_cmd_{k-1}, margin, kappa, gamma[, ground-velocity error]
-        [, filtered errors] (what an exported policy takes; ``obs`` = ``observe(state)``).
+        [, filtered errors][, alpha, beta] (what an exported policy takes; ``obs`` =
+        ``observe(state)``).
         """
         cmd_ref, cmd_prev = obs["cmd_ref"], state["cmd_prev"]
         parts = [obs["tracking_error"], cmd_ref, cmd_prev, self.margin(cmd_prev, cmd_ref),
@@ -478,6 +503,8 @@ class GameCore:
             parts.append(obs["ground_velocity_error"])
         if self.integral_index:
             parts.append(obs["integral_error"])
+        if self.observe_air_data:
+            parts.append(obs["air_data"])
         return torch.cat(parts, dim=-1)
 
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:

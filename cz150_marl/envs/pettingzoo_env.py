@@ -116,7 +116,10 @@ class Cz150ParallelEnv(ParallelEnv):
     (``integral_tau``, 5 s; ``integral_mode="leaky"``: their leaky integral) of those measured
     errors divided by ``integral_scale``; and
     ``obs_squash="softsign"`` maps the error channels (0-12, 27 on) to z / (1 + |z|) of the
-    scaled error z instead of clipping (docs/modelling.md, "Observations").
+    scaled error z instead of clipping (docs/modelling.md, "Observations"). ``air_data=True``
+    (off by default) appends two last channels, ``alpha`` and ``beta``: the angle of attack
+    and sideslip an air-data probe measures [rad] (noise ``disturbances.air_data_std``, 1 deg),
+    offset 0, scale ``air_data_scale`` (0.35 rad), squashed as the error channels are.
 
     =====  =============  ==============================================  =====  =========  ======
     index  name           meaning                                         unit   offset     scale

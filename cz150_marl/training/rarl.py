@@ -192,7 +192,7 @@ class Trainer:
         or a checkpoint / policy file inside one); it must observe what this run's env gives
         ``group``. ``key`` names the setting in errors.
         """
-        from cz150_marl.envs.channels import ADVERSARY_OBS_NAMES, aircraft_obs_names
+        from cz150_marl.envs.channels import ADVERSARY_OBS_NAMES
         from cz150_marl.evaluation.policies import load_group_policy
 
         path = Path(spec)
@@ -205,8 +205,7 @@ class Trainer:
                                     "checkpoint file")
         pol, it, used = load_group_policy(run, ckpt, group, self.device)
         env = self.cfg.env
-        want = len(aircraft_obs_names(env.observation, env.integral_channels)
-                   if group == "aircraft" else ADVERSARY_OBS_NAMES)
+        want = len(env.aircraft_obs_names if group == "aircraft" else ADVERSARY_OBS_NAMES)
         if pol.net.obs_dim != want:
             raise ValueError(f"{key}: the {group} of {used} observes {pol.net.obs_dim} "
                              f"channels, this run's env gives it {want} (use that run's env "
@@ -462,8 +461,8 @@ class Trainer:
         """``train.init_from``: copy the actor and critic weights of every group that both
         this run and the checkpoint ``source`` (a ``.pt`` file or a run directory) have;
         returns those groups. Optimiser state, iteration and random streams stay fresh. A
-        source critic without the hidden variables widens into this run's privileged critic
-        (:meth:`_widened_critic`).
+        source without the air data or the critic's hidden variables widens into this run's
+        networks (:meth:`_widened`).
         """
         path = Path(source)
         if path.is_dir():
@@ -483,32 +482,37 @@ class Trainer:
                              f"run's groups {list(self.actor)}")
         try:
             for g in groups:
-                self.actor[g].load_state_dict(blob["actor"][g])
-                self.critic[g].load_state_dict(self._widened_critic(g, blob["critic"][g]))
+                self.actor[g].load_state_dict(self._widened(g, "actor", blob["actor"][g]))
+                self.critic[g].load_state_dict(self._widened(g, "critic", blob["critic"][g]))
         except RuntimeError as exc:
             raise ValueError(f"train.init_from={source}: its networks do not fit this run's "
                              f"(observation layout or ppo.hidden differ): {exc}") from exc
         log.info("initialised %s from %s", ", ".join(groups), path)
         return groups
 
-    def _widened_critic(self, g: str, state: dict[str, torch.Tensor]
-                        ) -> dict[str, torch.Tensor]:
-        """A source critic that reads the observation alone, fitted to this run's privileged
-        critic (``ppo.critic_observation=privileged``): its first layer's weights on the
-        hidden variables start at zero, so the warm-started critic gives the source's values
-        and learns to use them. Any other state dict is returned as it is.
+    def _widened(self, g: str, net: str, state: dict[str, torch.Tensor]
+                 ) -> dict[str, torch.Tensor]:
+        """A source network fitted to inputs this run has and the source lacks, all trailing:
+        the air data (``env.air_data``, the aircraft's last two observation channels) and, for
+        a privileged critic (``ppo.critic_observation=privileged``), the hidden variables
+        after the observation. The first layer's weights on the new inputs start at zero, so
+        the warm-started network computes what the source did and learns to use them. Only a
+        source that reads the observation without them is widened (a privileged source critic
+        is loaded as it is); any other state dict is returned as it is.
         """
-        if not self.privileged:
-            return state
-        own = self.critic[g].state_dict()
         od = self.env.core.obs_dim[g]
+        air = 2 if g == "aircraft" and self.env.core.observe_air_data else 0
+        want_in = od + (self.env.core.privileged_dim if net == "critic" and self.privileged
+                        else 0)
+        source_in = {od - air} if net == "actor" else {od - air, od}
+        own = (self.actor if net == "actor" else self.critic)[g].state_dict()
         out = dict(state)
         for k, w in state.items():
             want = own.get(k)
             if (want is not None and w.dim() == 2 and want.dim() == 2
-                    and w.shape[0] == want.shape[0] and w.shape[1] == od
-                    and want.shape[1] == od + self.env.core.privileged_dim):
-                out[k] = torch.cat((w, w.new_zeros(w.shape[0], want.shape[1] - od)), dim=1)
+                    and w.shape[0] == want.shape[0] and want.shape[1] == want_in
+                    and w.shape[1] in source_in and w.shape[1] < want_in):
+                out[k] = torch.cat((w, w.new_zeros(w.shape[0], want_in - w.shape[1])), dim=1)
         return out
 
     def save_policies(self) -> None:

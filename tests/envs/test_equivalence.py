@@ -157,3 +157,21 @@ def test_state_is_the_native_critic_observation():
             for t, want in enumerate(episode[1:]):
                 pz.step({g: table[g][i, e, t] for g in pz.agents})
                 assert np.array_equal(pz.state(), want), f"env {i} episode {e} step {t}"
+
+
+@pytest.mark.slow
+def test_extended_observation_matches():
+    """The optional aircraft channels (the quick recipe's filtered errors, softsign, and the
+    air data) agree too: both envs observe through the one core."""
+    options = dict(uncertainty="adversarial", air_data=True, obs_squash="softsign",
+                   integral_channels=("V_r", "cross", "down"), integral_scale=(2.0, 2.0, 2.0))
+    env = make_torchrl_env(N_ENVS, seed=SEED, **options)
+    assert env.core.aircraft_obs_names[-2:] == ("alpha", "beta")
+    table = action_table(env.groups, int(env.core.n_steps.max()),
+                         {"aircraft": 1.0, "adversary": 1.0})
+    episodes = record_native(env, table, max_steps=400, stop_after_second=25)
+    pz = parallel_env(**options)
+    assert pz.observation_space("aircraft").shape == (env.core.obs_dim["aircraft"],)
+    for i in range(N_ENVS):
+        assert len(episodes[i]) >= 2, f"env {i} did not finish its first episode"
+        assert replay_pettingzoo(pz, i, table, episodes[i]) > 0
