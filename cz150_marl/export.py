@@ -330,7 +330,7 @@ def observation_normaliser(core: GameCore) -> tuple[torch.Tensor, torch.Tensor]:
         offset = torch.cat((offset, zeros(len(core.integral_index))))
         scale = torch.cat((scale, core.integral_scale.to(f)))
     if core.observe_air_data:
-        offset = torch.cat((offset, zeros(2)))
+        offset = torch.cat((offset, zeros(core.air_data_dim)))
         scale = torch.cat((scale, core.air_data_scale.to(f)))
     return offset.to(f), scale.to(f)
 

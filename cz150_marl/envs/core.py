@@ -46,6 +46,7 @@ from cz150_marl.disturbances import DrydenModel, sample_wind
 from cz150_marl.envs import policy as _policy
 from cz150_marl.envs.channels import (
     ADVERSARY_OBS_NAMES,
+    AIR_DATA_NAMES,
     AIRCRAFT_OBS_NAMES,
     GAMMA_SCALE,
     GROUND_VELOCITY_NAMES,
@@ -165,6 +166,7 @@ class GameCore:
         self.air_data_std = torch.tensor(astd, dtype=dt, device=self.device)
         self.air_data_scale = torch.tensor(cfg.air_data_scale, dtype=dt, device=self.device)
         self.observe_air_data = bool(cfg.air_data)
+        self.air_data_dim = len(AIR_DATA_NAMES) if cfg.air_data else 0  # the trailing channels
         self.track_scale = torch.tensor(cfg.tracking_scale, dtype=dt, device=self.device)
         rc = cfg.reward
         self.k1 = torch.tensor([rc.k1_rates] * 3 + [rc.k1_attitude] * 3 + [rc.k1_position] * 3,
@@ -449,7 +451,8 @@ class GameCore:
             ``gamma`` (B,), and with the ground velocity its raw ``ground_velocity_error``
             (B, 3) [m/s]; with ``env.integral_channels`` the filtered errors ``integral_error``
             (B, I) (the state's ``integ``: filtered up to the previous step, so a step's own
-            error enters the next observation).
+            error enters the next observation); with ``env.air_data`` the measured
+            ``air_data`` (B, 2) [rad] (:meth:`air_data`).
         """
         err, _, ref = self._errors(state, noisy=True)
         e = self.scaled_errors(err)

@@ -501,7 +501,7 @@ class Trainer:
         is loaded as it is); any other state dict is returned as it is.
         """
         od = self.env.core.obs_dim[g]
-        air = 2 if g == "aircraft" and self.env.core.observe_air_data else 0
+        air = self.env.core.air_data_dim if g == "aircraft" else 0
         want_in = od + (self.env.core.privileged_dim if net == "critic" and self.privileged
                         else 0)
         source_in = {od - air} if net == "actor" else {od - air, od}
