@@ -45,7 +45,8 @@ Parity check (run by the export itself): ``--n-parity`` observations from closed
 of the trained policy in the native batched simulator (:class:`~cz150_marl.envs.core.GameCore`,
 the run's env config; the run's adversary acts in ``adversarial`` mode) are fed to ONNX Runtime
 and to PyTorch; every output must agree to ``--tol`` (1e-5) absolute, PWM in normalised units
-(us / half the PWM range: 400 E, A, 300 R; throttle as is). The check also confirms that the
+(us / half the PWM range: 400 E, A, 300 R; throttle as is) and the commands in action units
+(divided by ``env.action_half_range``). The check also confirms that the
 in-graph normalisation reproduces the environment's own observations and that the ONNX
 ``action`` equals the trained :class:`~cz150_marl.training.models.DeterministicPolicy` on those
 observations. Any failure exits nonzero with a message saying which output and by how much.
@@ -83,7 +84,7 @@ from cz150_marl.physics import state as S
 from cz150_marl.physics.actuators import command_limits, command_to_pwm
 from cz150_marl.runs import load_run_config, resolve_checkpoint
 from cz150_marl.training.checkpoint import load_file
-from cz150_marl.training.config import RunConfig
+from cz150_marl.training.config import RunConfig, run_config_from_dict
 from cz150_marl.training.models import (
     GaussianPolicyNet,
     make_actor,
@@ -204,11 +205,18 @@ class RunPolicy:
 
 
 def _check_config(path: Path, saved: dict[str, Any] | None, cfg: RunConfig) -> None:
-    """The checkpoint's own config must match the run's where the policy's meaning depends."""
+    """The checkpoint's own config must match the run's where the policy's meaning depends.
+
+    The saved config is read as ``config.yaml`` is (:func:`run_config_from_dict`), so a field
+    added to the schema after the checkpoint was written takes its default on both sides.
+    """
     if not saved:
         return
     mine = _plain(cfg.to_dict())
-    theirs = _plain(saved)
+    try:
+        theirs = _plain(run_config_from_dict(saved).to_dict())
+    except (TypeError, ValueError):  # not a schema this version reads: compare as saved
+        theirs = _plain(saved)
     for section in ("env", "aircraft"):
         if section in theirs and theirs[section] != mine[section]:
             keys = sorted(k for k in set(mine[section]) | set(theirs[section])
@@ -558,7 +566,9 @@ def parity_check(onnx_path: str | Path, module: FlightPolicy, net: GaussianPolic
     Checks (maximum absolute differences, each against ``tol``):
 
     * every ONNX output vs the same :class:`FlightPolicy` in PyTorch (``pwm`` in normalised
-      units: us / half the PWM range, throttle as is);
+      units: us / half the PWM range, throttle as is; the commands in action units: divided
+      by ``env.action_half_range``, since a float32 network's last-digit difference times a
+      60 rev/s throttle half range alone is about 1e-5 rev/s);
     * ``action`` vs the trained policy's mean on the environment's own observations;
     * the in-graph normalisation vs the environment's observations;
     * ``pwm`` (Newton inverse in the graph) vs the reference bisection
@@ -583,6 +593,8 @@ def parity_check(onnx_path: str | Path, module: FlightPolicy, net: GaussianPolic
         d = np.abs(g.astype(np.float64) - w.astype(np.float64))
         if name == "pwm":
             d = d / _pwm_norm(module.params)
+        elif name in ("delta_cmd_offset", "delta_cmd"):  # in action units, as the action
+            d = d / module.half_range.numpy()
         res[f"onnx_vs_torch/{name}"] = float(np.nanmax(d)) if np.isfinite(d).all() else math.inf
     res["onnx_vs_policy/action"] = float(np.max(np.abs(got[0].astype(np.float64)
                                                        - policy_action)))

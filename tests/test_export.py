@@ -125,6 +125,13 @@ def test_mismatched_checkpoints_name_the_file(run_dir, tmp_path):
     torch.save(dict(blob, config=cfg), path)
     with pytest.raises(ValueError, match="other_env.pt.*env.action_half_range"):
         E.load_run(run_dir, path)
+    # written before a config field existed (here two that sit at their defaults): read with
+    # the defaults, as config.yaml is, so it matches
+    cfg = json.loads(json.dumps(blob["config"]))
+    del cfg["env"]["integral_mode"], cfg["env"]["disturbances"]["air_data_std"]
+    path = tmp_path / "older_schema.pt"
+    torch.save(dict(blob, config=cfg), path)
+    assert E.load_run(run_dir, path).checkpoint == path
     # not a checkpoint at all
     path = tmp_path / "list.pt"
     torch.save([1, 2, 3], path)
