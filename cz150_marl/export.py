@@ -752,6 +752,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
                          + ", m_0 = 0; e = the measured tracking error channel (the same "
                            "values as the observation's err_<name> before scaling)"}
         if cfg.env.integral_channels else None,
+        "envelope_protection": _envelope_protection(cfg.env),
         "trim_table": {
             "source": "cz150_marl.trim.trim(kappa, gamma, airspeed, aircraft) with the run's "
                       "aircraft config; delta_cmd_ref and the reference attitude/rates/f_b are "
@@ -762,6 +763,32 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         },
         "parity": parity,
     }
+
+
+def _envelope_protection(env: Any) -> dict[str, Any] | None:
+    """The floors the flight computer applies after ``delta_cmd`` (``env.alpha_limiter``,
+    ``env.speed_protection``; docs/modelling.md, "Actions and rewards"), or None without
+    either: the graph outputs the command before them, as the policy computed it.
+    """
+    if not (env.alpha_limiter or env.speed_protection):
+        return None
+    out: dict[str, Any] = {
+        "applied": "after delta_cmd, by the flight computer (not in the graph), each floor "
+                   "then capped at delta_max; alpha_m, V_m the measured angle of attack "
+                   "[rad] and airspeed [m/s] of the current step",
+    }
+    if env.alpha_limiter:
+        out["alpha_limiter"] = {
+            "law": "delta_E = max(delta_E, delta_E_ref - half_range_E + gain * (alpha_m - "
+                   "radians(alpha_limit_deg)))",
+            "alpha_limit_deg": env.alpha_limit_deg, "gain_rad_per_rad": env.alpha_limit_gain}
+    if env.speed_protection:
+        out["speed_protection"] = {
+            "law": "delta_T = max(delta_T, delta_T_ref - half_range_T + gain * "
+                   "(protect_airspeed - V_m))",
+            "protect_airspeed_m_s": env.protect_airspeed,
+            "gain_rev_s_per_m_s": env.protect_airspeed_gain}
+    return out
 
 
 # ---------------------------------------------------------------------------- the command

@@ -23,10 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 DEPLOY_REASON = "the 'deploy' extra is not installed: pip install 'cz150-marl[deploy]'"
 #: The smoke run observes what the quick recipe observes (the 30 default channels, then the
 #: filtered errors, softsign-squashed) and the air data after them, so the export is checked
-#: on the largest layout.
+#: on the largest layout, with the envelope protection on (its laws go in the sidecar).
 CHANNELS = ("V_r", "cross", "down")
 RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]",
-              "env.obs_squash=softsign", "env.air_data=true")
+              "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
+              "env.speed_protection=true")
 
 
 def _need_deploy() -> None:
@@ -70,7 +71,8 @@ def test_checkpoint_and_policy_file_give_the_same_policy(run_dir):
 
 
 def test_flight_module_reproduces_the_environment(run_dir):
-    """In-graph normalisation == GameCore.observe; delta_cmd == GameCore.command."""
+    """In-graph normalisation == GameCore.observe; delta_cmd == GameCore.command before the
+    envelope protection's floors (the flight computer applies those, from the sidecar)."""
     run = E.load_run(run_dir)
     core = E.make_core(run.cfg)
     module = E.FlightPolicy(run.aircraft, core, pwm=True)
@@ -83,7 +85,8 @@ def test_flight_module_reproduces_the_environment(run_dir):
             a, offset, cmd, pwm = module(raw)
             assert torch.equal(a, run.aircraft.mean(obs["aircraft"]))
         ref = obs["cmd_ref"].double()
-        torch.testing.assert_close(cmd, core.command(state, a).double(), atol=2e-5, rtol=0)
+        torch.testing.assert_close(cmd, core.command(state, a, protect=False).double(),
+                                   atol=2e-5, rtol=0)
         torch.testing.assert_close(offset, cmd - ref, atol=1e-12, rtol=0)
         from cz150_marl.physics.actuators import command_to_pwm
 
@@ -171,6 +174,10 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert side["error_filter"]["update"].startswith("m_(k+1) = m_k + dt / tau_s")
     assert [o["name"] for o in side["outputs"]] == ["action", "delta_cmd_offset", "delta_cmd",
                                                    "pwm"]
+    prot = side["envelope_protection"]
+    assert prot["alpha_limiter"]["alpha_limit_deg"] == 12.0
+    assert prot["speed_protection"]["protect_airspeed_m_s"] == 14.0
+    assert "delta_E_ref - half_range_E" in prot["alpha_limiter"]["law"]
     assert side["dt"] == 0.04 and len(side["trim_table"]["trims"]) == 21
     assert side["source"]["config_hash"] == E.load_run(run_dir).config_hash
     assert side["versions"]["onnxruntime"] and side["versions"]["torch"] == torch.__version__

@@ -112,6 +112,20 @@ class EnvConfig:
             (an air-data probe; noise ``disturbances.air_data_std``), channels ``alpha`` and
             ``beta`` after all others, divided by ``air_data_scale`` [rad] and squashed as the
             errors are (default off, as the paper; docs/learning.md, section 5).
+        alpha_limiter: an angle-of-attack limiter between the policy and the elevator (an
+            envelope protection of the flight computer, off by default as the paper): the
+            elevator command is held at or above the floor delta_e,ref - half_range_e +
+            alpha_limit_gain * (alpha_m - alpha_limit_deg) (alpha_m the air-data probe's
+            measured alpha, positive elevator nose down), so beyond alpha_limit_deg the
+            nose-up authority shrinks, and alpha_limit_gain [rad of elevator per rad of alpha]
+            beyond it the limiter commands nose down on its own (docs/modelling.md, "Aircraft
+            interface", envelope protection).
+        speed_protection: a low-speed protection of the same kind on the throttle: the
+            throttle command is held at or above delta_T,ref - half_range_T +
+            protect_airspeed_gain * (protect_airspeed - V_m) (V_m the measured airspeed
+            [m/s], the gain in rev/s per m/s), so below protect_airspeed the throttle cannot
+            be pulled back as far, and further below the protection adds thrust on its own
+            (off by default, as the paper).
         integral_channels: tracking-error channels (names of ``TRACKING_NAMES``, e.g.
             ``("V_r", "cross", "down")``) whose on-board low-pass filtered value the aircraft
             also observes (channels ``int_<name>`` after the layout's; default none, as the
@@ -166,6 +180,12 @@ class EnvConfig:
     ground_velocity_scale: tuple[float, float, float] = GROUND_VELOCITY_SCALE
     air_data: bool = False
     air_data_scale: tuple[float, float] = AIR_DATA_SCALE
+    alpha_limiter: bool = False
+    alpha_limit_deg: float = 12.0
+    alpha_limit_gain: float = 4.0
+    speed_protection: bool = False
+    protect_airspeed: float = 14.0
+    protect_airspeed_gain: float = 30.0
     integral_channels: tuple[str, ...] = ()
     integral_tau: float = 5.0
     integral_mode: str = "filter"
@@ -206,6 +226,24 @@ class EnvConfig:
         if len(self.air_data_scale) != 2 or not all(s > 0 and math.isfinite(s)
                                                     for s in self.air_data_scale):
             raise ValueError("env.air_data_scale needs 2 positive values")
+        if not isinstance(self.alpha_limiter, bool):
+            raise ValueError(f"env.alpha_limiter must be true or false, "
+                             f"got {self.alpha_limiter!r}")
+        if not (0.0 < self.alpha_limit_deg < 90.0):
+            raise ValueError(f"env.alpha_limit_deg must be in (0, 90), "
+                             f"got {self.alpha_limit_deg!r}")
+        if not (self.alpha_limit_gain > 0 and math.isfinite(self.alpha_limit_gain)):
+            raise ValueError(f"env.alpha_limit_gain must be positive, "
+                             f"got {self.alpha_limit_gain!r}")
+        if not isinstance(self.speed_protection, bool):
+            raise ValueError(f"env.speed_protection must be true or false, "
+                             f"got {self.speed_protection!r}")
+        if not (0.0 < self.protect_airspeed and math.isfinite(self.protect_airspeed)):
+            raise ValueError(f"env.protect_airspeed must be positive, "
+                             f"got {self.protect_airspeed!r}")
+        if not (self.protect_airspeed_gain > 0 and math.isfinite(self.protect_airspeed_gain)):
+            raise ValueError(f"env.protect_airspeed_gain must be positive, "
+                             f"got {self.protect_airspeed_gain!r}")
         unknown = [c for c in self.integral_channels if c not in TRACKING_NAMES]
         if unknown or len(set(self.integral_channels)) != len(self.integral_channels):
             raise ValueError(f"env.integral_channels must be distinct names of {TRACKING_NAMES}, "
@@ -295,7 +333,9 @@ OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
 #: The aircraft policy's whole interface: its observation and the action-to-command map
 #: (``action_half_range``). Like the observation, the map changes no random number: a trial
 #: flies the same world under any setting of these.
-INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range")
+INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", "alpha_limiter", "alpha_limit_deg",
+                    "alpha_limit_gain", "speed_protection", "protect_airspeed",
+                    "protect_airspeed_gain")
 #: EnvConfig fields that only shape training (the reset pattern distribution, the dwell
 #: process, the safety margin of the termination limits): evaluation resets them to their
 #: defaults, so every controller meets the same trial distribution and the same limits.

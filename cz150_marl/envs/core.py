@@ -155,6 +155,8 @@ class GameCore:
         self.cmd_mid = 0.5 * (self.cmd_min + self.cmd_max)
         self.cmd_half = 0.5 * (self.cmd_max - self.cmd_min)
         self.action_half = torch.tensor(cfg.action_half_range, dtype=dt, device=self.device)
+        self._alpha_limit = math.radians(cfg.alpha_limit_deg)
+        self._alpha_gain = cfg.alpha_limit_gain
         std = dcfg.sensor_std if dcfg.sensor_noise else (0.0,) * 13
         self.sensor_std = torch.tensor(std, dtype=dt, device=self.device)
         gstd = dcfg.gps_velocity_std if dcfg.sensor_noise else (0.0,) * 3
@@ -521,8 +523,11 @@ class GameCore:
 
     # ------------------------------------------------------------------- step
     def command(self, state: dict[str, torch.Tensor], action: torch.Tensor,
-                clip_action: bool = True) -> torch.Tensor:
-        """delta_cmd_k (B, 4) = clip(delta_cmd_ref(s_k) + clip(a, -1, 1) * half_range).
+                clip_action: bool = True, protect: bool = True) -> torch.Tensor:
+        """delta_cmd_k (B, 4) = clip(delta_cmd_ref(s_k) + clip(a, -1, 1) * half_range), then
+        the envelope protection's floors (``env.alpha_limiter``, ``env.speed_protection``;
+        ``protect=False`` leaves them out: the command as the policy's action map gives it,
+        what the ONNX export outputs).
 
         With ``clip_action=False`` the action is not clipped to [-1, 1] first, so only the
         command limits (docs/modelling.md, "Aircraft model") bound the command. This is for
@@ -531,7 +536,8 @@ class GameCore:
         "Plants, synthesis, shipped set, policy").
         """
         ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
-        return self._limited_command(ref_cmd, action, clip_action)
+        cmd = self._limited_command(ref_cmd, action, clip_action)
+        return self._protected(state, cmd, ref_cmd) if protect else cmd
 
     def _limited_command(self, ref_cmd: torch.Tensor, action: torch.Tensor,
                          clip_action: bool) -> torch.Tensor:
@@ -539,6 +545,37 @@ class GameCore:
         a = action.clamp(-1.0, 1.0) if clip_action else action
         cmd = ref_cmd + a * self.action_half
         return torch.minimum(torch.maximum(cmd, self.cmd_min), self.cmd_max)
+
+    def _protected(self, state: dict[str, torch.Tensor], cmd: torch.Tensor,
+                   ref_cmd: torch.Tensor) -> torch.Tensor:
+        """The flight computer's envelope protection on the command (B, 4), from the measured
+        air data (the probe's alpha with the air-data channel's draw, the airspeed with the
+        sensor channel's): ``env.alpha_limiter`` holds the elevator at or above
+        delta_e,ref - half_range_e + alpha_limit_gain (alpha_m - alpha_limit_deg);
+        ``env.speed_protection`` holds the throttle at or above
+        delta_T,ref - half_range_T + protect_airspeed_gain (protect_airspeed - V_m). Both
+        floors stop at the command limits; unchanged with both off.
+        """
+        alpha_on, speed_on = self.cfg.alpha_limiter, self.cfg.speed_protection
+        if not (alpha_on or speed_on):
+            return cmd
+        va, alpha, _ = _air_data(relative_velocity(state["x"], state["wind"], self.gust(state)))
+        key, t = state["key"], state["t"]
+        parts = list(cmd.unbind(-1))
+        if alpha_on:
+            alpha = alpha + self.air_data_std[0] * rng.normal(key, t, rng.CH_AIRDATA, 2,
+                                                              self.dtype)[:, 0]
+            floor = (ref_cmd[:, 0] - self.action_half[0]
+                     + self._alpha_gain * (alpha - self._alpha_limit))
+            parts[0] = torch.minimum(torch.maximum(parts[0], floor), self.cmd_max[0])
+        if speed_on:
+            i = D.SENSOR_AIRSPEED
+            va = va + self.sensor_std[i] * rng.normal(key, t, rng.CH_SENSOR, D.SENSOR_DIM,
+                                                      self.dtype)[:, i]
+            floor = (ref_cmd[:, 3] - self.action_half[3]
+                     + self.cfg.protect_airspeed_gain * (self.cfg.protect_airspeed - va))
+            parts[3] = torch.minimum(torch.maximum(parts[3], floor), self.cmd_max[3])
+        return torch.stack(parts, dim=-1)
 
     def applied_action(self, action: torch.Tensor, cmd: torch.Tensor, cmd_ref: torch.Tensor,
                        clip_action: bool = True) -> torch.Tensor:
@@ -605,7 +642,8 @@ class GameCore:
         dt = self.cfg.dt
         x = state["x"]
         ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
-        cmd = self._limited_command(ref_cmd, aircraft_action, clip_action)
+        cmd = self._protected(state, self._limited_command(ref_cmd, aircraft_action, clip_action),
+                              ref_cmd)
         queue = torch.cat((cmd.unsqueeze(1), state["cmd_queue"][:, :-1]), dim=1)
         applied = queue.gather(1, state["delay"].view(-1, 1, 1).expand(-1, 1, 4)).squeeze(1)
         mode = self.cfg.uncertainty

@@ -64,7 +64,10 @@ class Cz150ParallelEnv(ParallelEnv):
     ------------
     ``aircraft``: ``Box(-1, 1, (4,), float32)``. Channel i commands
     delta_cmd_i = clip(delta_cmd_ref_i + clip(a_i, -1, 1) * half_range_i, delta_min_i,
-    delta_max_i); the delayed command then drives first-order actuator lags.
+    delta_max_i); with ``alpha_limiter`` / ``speed_protection`` (envelope protection, off by
+    default) the elevator / throttle command is then held at or above a floor set by the
+    measured angle of attack / airspeed (docs/modelling.md, "Actions and rewards"); the
+    delayed command then drives first-order actuator lags.
 
     =====  ======  ====================================  =====  ==========  =================
     index  name    meaning                               unit   half range  limits [min, max]

@@ -1,0 +1,138 @@
+"""The envelope protection: the angle-of-attack limiter (``env.alpha_limiter``, a floor on the
+elevator command) and the low-speed protection (``env.speed_protection``, on the throttle)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from cz150_marl.disturbances import DisturbanceConfig
+from cz150_marl.envs import EnvConfig, GameCore
+from cz150_marl.physics.airdata import air_data
+from cz150_marl.physics.dynamics import relative_velocity
+
+F64 = torch.float64
+
+
+def _core(**changes) -> GameCore:
+    cfg = EnvConfig(uncertainty="stochastic", dtype="float64", **changes)
+    return GameCore(cfg.replace(disturbances=DisturbanceConfig(sensor_noise=False)))
+
+
+def _states(core: GameCore, n: int, pitch_up: float = 0.0, slow: float = 1.0):
+    """n states whose body velocity is rotated nose-up by 0 .. ``pitch_up`` rad of extra
+    alpha and scaled by 1 .. ``slow``."""
+    state = core.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
+    x = state["x"].clone()
+    extra = torch.linspace(0.0, pitch_up, n, dtype=F64)
+    scale = torch.linspace(1.0, slow, n, dtype=F64)
+    u, w = x[:, 3].clone(), x[:, 5].clone()  # body velocity: rotate it in the x-z plane
+    x[:, 3] = (u * torch.cos(extra) - w * torch.sin(extra)) * scale
+    x[:, 4] = x[:, 4] * scale
+    x[:, 5] = (u * torch.sin(extra) + w * torch.cos(extra)) * scale
+    state["x"] = x
+    return state
+
+
+def test_validation() -> None:
+    with pytest.raises(ValueError, match="alpha_limiter must be"):
+        EnvConfig(alpha_limiter="on")
+    with pytest.raises(ValueError, match="alpha_limit_deg"):
+        EnvConfig(alpha_limit_deg=0.0)
+    with pytest.raises(ValueError, match="alpha_limit_gain"):
+        EnvConfig(alpha_limit_gain=float("nan"))
+    with pytest.raises(ValueError, match="speed_protection must be"):
+        EnvConfig(speed_protection=1)
+    with pytest.raises(ValueError, match="protect_airspeed must be"):
+        EnvConfig(protect_airspeed=-3.0)
+    with pytest.raises(ValueError, match="protect_airspeed_gain"):
+        EnvConfig(protect_airspeed_gain=0.0)
+    # part of the aircraft interface: evaluation flies a policy with the limiter it trained with
+    assert EnvConfig(alpha_limiter=True).interface_key() != EnvConfig().interface_key()
+
+
+def test_floor_holds_for_any_action_and_only_the_elevator_changes() -> None:
+    off, on = _core(), _core(alpha_limiter=True, alpha_limit_deg=8.0, alpha_limit_gain=4.0)
+    state = _states(on, 64, math.radians(25.0))
+    _, alpha, _ = air_data(relative_velocity(state["x"], state["wind"], on.gust(state)))
+    ref = on.bank.lookup(state["pattern"], state["s"]).delta_cmd
+    floor = ref[:, 0] - on.action_half[0] + 4.0 * (alpha - math.radians(8.0))
+    gen = torch.Generator().manual_seed(0)
+    for a in (-torch.ones(64, 4, dtype=F64), torch.ones(64, 4, dtype=F64),
+              2 * torch.rand(64, 4, generator=gen, dtype=F64) - 1):
+        c_off, c_on = off.command(state, a), on.command(state, a)
+        torch.testing.assert_close(c_on[:, 1:], c_off[:, 1:])
+        want = torch.minimum(torch.maximum(c_off[:, 0], floor), on.cmd_max[0])
+        torch.testing.assert_close(c_on[:, 0], want)
+        assert (c_on[:, 0] >= c_off[:, 0]).all()  # only ever more nose-down
+        assert (c_on[:, 0] <= on.cmd_max[0]).all()
+    # below the limit the full nose-up action is left alone; far beyond it nose-down wins
+    low = alpha < math.radians(8.0)
+    full_up = on.command(state, -torch.ones(64, 4, dtype=F64))[:, 0]
+    torch.testing.assert_close(full_up[low], off.command(state, -torch.ones(64, 4,
+                                                                             dtype=F64))[low, 0])
+    assert low.any() and (full_up[~low][-5:] > ref[~low][-5:, 0]).all()
+
+
+def test_step_applies_the_limited_command() -> None:
+    on = _core(alpha_limiter=True, alpha_limit_deg=4.0, alpha_limit_gain=4.0)
+    state = _states(on, 8, math.radians(20.0))
+    a = -torch.ones(8, 4, dtype=F64)
+    _, out = on.step_eager(state, a)
+    torch.testing.assert_close(out["cmd"], on.command(state, a))
+    off = _core()
+    _, out_off = off.step_eager(state, a)
+    assert (out["cmd"][:, 0] > out_off["cmd"][:, 0]).any()
+
+
+def test_speed_floor_holds_and_leaves_the_other_channels() -> None:
+    off = _core()
+    on = _core(speed_protection=True, protect_airspeed=15.0, protect_airspeed_gain=30.0)
+    state = _states(on, 64, slow=0.4)  # 21 m/s down to about 8.5 m/s
+    va, _, _ = air_data(relative_velocity(state["x"], state["wind"], on.gust(state)))
+    ref = on.bank.lookup(state["pattern"], state["s"]).delta_cmd
+    floor = ref[:, 3] - on.action_half[3] + 30.0 * (15.0 - va)
+    gen = torch.Generator().manual_seed(1)
+    for a in (-torch.ones(64, 4, dtype=F64), 2 * torch.rand(64, 4, generator=gen,
+                                                            dtype=F64) - 1):
+        c_off, c_on = off.command(state, a), on.command(state, a)
+        torch.testing.assert_close(c_on[:, :3], c_off[:, :3])
+        want = torch.minimum(torch.maximum(c_off[:, 3], floor), on.cmd_max[3])
+        torch.testing.assert_close(c_on[:, 3], want)
+        assert (c_on[:, 3] >= c_off[:, 3]).all() and (c_on[:, 3] <= on.cmd_max[3]).all()
+        torch.testing.assert_close(on.command(state, a, protect=False), c_off)
+    fast = va > 15.0
+    assert fast.any() and (~fast).any()
+    full_back = -torch.ones(64, 4, dtype=F64)
+    torch.testing.assert_close(on.command(state, full_back)[fast, 3],
+                               off.command(state, full_back)[fast, 3])
+    # slow enough, the protection adds thrust beyond the trim throttle on its own
+    slowest = va < 15.0 - on.action_half[3] / 30.0
+    assert slowest.any() and (on.command(state, full_back)[slowest, 3] > ref[slowest, 3]).all()
+
+
+def test_measured_values_carry_the_sensor_noise() -> None:
+    """With sensor noise on, the floors use the probe's noisy alpha (the air-data channel's
+    draw) and the noisy airspeed (the V_r channel's), so the protection sees what the
+    observation shows."""
+    cfg = EnvConfig(uncertainty="stochastic", dtype="float64", air_data=True,
+                    alpha_limiter=True, alpha_limit_deg=1.0, alpha_limit_gain=4.0,
+                    speed_protection=True, protect_airspeed=60.0, protect_airspeed_gain=0.5)
+    core = GameCore(cfg)
+    state = _states(core, 16, pitch_up=math.radians(10.0))
+    obs = core.observe(state)
+    alpha_m = obs["air_data"][:, 0]
+    err, _, _ = core._errors(state, noisy=True)
+    v_m = err[:, 3] + cfg.airspeed
+    ref = obs["cmd_ref"]
+    a = -torch.ones(16, 4, dtype=F64)
+    cmd, plain = core.command(state, a), core.command(state, a, protect=False)
+    floor_e = ref[:, 0] - core.action_half[0] + 4.0 * (alpha_m - math.radians(1.0))
+    floor_t = ref[:, 3] - core.action_half[3] + 0.5 * (60.0 - v_m)
+    assert (floor_e > plain[:, 0]).sum() > 8 and (floor_t > plain[:, 3]).all()
+    torch.testing.assert_close(cmd[:, 0], torch.maximum(plain[:, 0], floor_e)
+                               .clamp(max=core.cmd_max[0]))
+    torch.testing.assert_close(cmd[:, 3], torch.maximum(plain[:, 3], floor_t)
+                               .clamp(max=core.cmd_max[3]))
