@@ -176,7 +176,7 @@ def test_export_parity_and_sidecar(exported, run_dir):
                                                    "pwm"]
     prot = side["envelope_protection"]
     assert prot["alpha_limiter"]["alpha_limit_deg"] == 12.0
-    assert prot["speed_protection"]["protect_airspeed_m_s"] == 14.0
+    assert prot["speed_protection"]["protect_airspeed_m_s"] == 12.0
     assert "delta_E_ref - half_range_E" in prot["alpha_limiter"]["law"]
     assert side["dt"] == 0.04 and len(side["trim_table"]["trims"]) == 21
     assert side["source"]["config_hash"] == E.load_run(run_dir).config_hash

@@ -182,9 +182,9 @@ class EnvConfig:
     air_data_scale: tuple[float, float] = AIR_DATA_SCALE
     alpha_limiter: bool = False
     alpha_limit_deg: float = 12.0
-    alpha_limit_gain: float = 4.0
+    alpha_limit_gain: float = 8.0
     speed_protection: bool = False
-    protect_airspeed: float = 14.0
+    protect_airspeed: float = 12.0
     protect_airspeed_gain: float = 30.0
     integral_channels: tuple[str, ...] = ()
     integral_tau: float = 5.0
@@ -294,6 +294,11 @@ class EnvConfig:
         return tuple(self.tracking_scale[TRACKING_NAMES.index(c)] for c in self.integral_channels)
 
     @property
+    def protected(self) -> bool:
+        """Whether any envelope protection is on (``alpha_limiter`` or ``speed_protection``)."""
+        return self.alpha_limiter or self.speed_protection
+
+    @property
     def aircraft_obs_names(self) -> tuple[str, ...]:
         """The aircraft observation's channel names under this config (its layout, filtered
         errors and air data: :func:`cz150_marl.envs.channels.aircraft_obs_names`).
@@ -333,9 +338,10 @@ OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
 #: The aircraft policy's whole interface: its observation and the action-to-command map
 #: (``action_half_range``). Like the observation, the map changes no random number: a trial
 #: flies the same world under any setting of these.
-INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", "alpha_limiter", "alpha_limit_deg",
-                    "alpha_limit_gain", "speed_protection", "protect_airspeed",
-                    "protect_airspeed_gain")
+#: The envelope protection's settings (the floors on the elevator and throttle commands).
+PROTECTION_FIELDS = ("alpha_limiter", "alpha_limit_deg", "alpha_limit_gain", "speed_protection",
+                     "protect_airspeed", "protect_airspeed_gain")
+INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", *PROTECTION_FIELDS)
 #: EnvConfig fields that only shape training (the reset pattern distribution, the dwell
 #: process, the safety margin of the termination limits): evaluation resets them to their
 #: defaults, so every controller meets the same trial distribution and the same limits.

@@ -83,6 +83,11 @@ class EvalConfig:
         batch_size: simulation slots. device: torch device. compile: compile the env step.
         threads: torch CPU threads (0 = torch's default).
         progress: tqdm bar. figures: write the PNG figures.
+        protection: the envelope protection each trained policy flies with: ``trained``
+            (default: the settings it was trained with, like the rest of its interface) or
+            ``env``: the evaluation env's (``env.alpha_limiter``, ``env.speed_protection`` and
+            their parameters) for every policy, e.g. to fly policies trained without it with
+            it; such controllers are labelled ``+ protection`` in the tables.
         adversary, example: nested configs. env, aircraft: evaluation environment.
 
     """
@@ -100,6 +105,7 @@ class EvalConfig:
     threads: int = 1
     progress: bool = True
     figures: bool = True
+    protection: str = "trained"
     adversary: AdversaryConfig = field(default_factory=AdversaryConfig)
     example: ExampleConfig = field(default_factory=ExampleConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -123,6 +129,8 @@ class EvalConfig:
             raise ValueError("nothing to evaluate: give runs=[...] and/or baselines=[...]")
         if len(self.example.pattern) != 2:
             raise ValueError("example.pattern must be [kappa, gamma]")
+        if self.protection not in ("trained", "env"):
+            raise ValueError(f"protection must be 'trained' or 'env', got {self.protection!r}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
 

@@ -26,7 +26,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from cz150_marl.envs.config import INTERFACE_FIELDS, TRAINING_FIELDS, EnvConfig
+from cz150_marl.envs.config import (
+    INTERFACE_FIELDS,
+    PROTECTION_FIELDS,
+    TRAINING_FIELDS,
+    EnvConfig,
+)
 from cz150_marl.envs.core import GameCore
 from cz150_marl.evaluation.adversary import AdversaryInfo, resolve_adversary
 from cz150_marl.evaluation.config import EvalConfig
@@ -75,9 +80,16 @@ def _env_diff(a: Any, b: Any) -> list[str]:
 
 
 def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
-    """The evaluation env with the aircraft interface controller c was trained with."""
+    """The evaluation env with the aircraft interface controller c was trained with (with
+    ``protection=env`` the evaluation env's envelope protection instead of its own).
+    """
     trained = c.info.get("env") if c.kind == "rl" else None
-    return cfg.env.with_interface_of(trained) if trained is not None else cfg.env
+    if trained is None:
+        return cfg.env
+    env = cfg.env.with_interface_of(trained)
+    if cfg.protection == "env":
+        env = env.replace(**{f: getattr(cfg.env, f) for f in PROTECTION_FIELDS})
+    return env
 
 
 class _Cores:
@@ -123,6 +135,10 @@ def collect_controllers(cfg: EvalConfig, device: torch.device
                          "adversarial condition uses an adversary trained against UIC) skipped")
             continue
         c = controller_from_run(r, cfg.checkpoint, device)
+        if cfg.protection == "env" and any(getattr(c.info["env"], f) != getattr(cfg.env, f)
+                                           for f in PROTECTION_FIELDS):
+            tag = "+ protection" if cfg.env.protected else "without protection"
+            c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
         diff = _env_diff(c.info["env"], cfg.env)
         if diff:
             notes.append(f"{r}: trained with env settings {diff} differing from the "

@@ -1,0 +1,38 @@
+"""``protection=env``: evaluate trained policies with the evaluation env's envelope protection."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+
+from cz150_marl.evaluation.config import eval_config_from_dict
+from cz150_marl.evaluation.pipeline import evaluate
+
+
+def _rows(smoke_run, out, **changes):
+    cfg = {"runs": [str(smoke_run)], "baselines": [], "n_trials": 4, "batch_size": 4,
+           "compile": False, "progress": False, "figures": False, "conditions": ["stochastic"],
+           "example": {"enabled": False},
+           "env": {"alpha_limiter": True, "alpha_limit_deg": 2.0}}  # low: it acts at once
+    cfg.update(changes)
+    record = evaluate(eval_config_from_dict(cfg), out)
+    with open(out / "trials.csv", newline="") as fh:
+        return record, list(csv.DictReader(fh))
+
+
+def test_protection_from_the_env_is_flown_and_labelled(smoke_run, tmp_path) -> None:
+    _, own = _rows(smoke_run, tmp_path / "trained")  # the smoke run trained without it
+    record, prot = _rows(smoke_run, tmp_path / "env", protection="env")
+    assert not own[0]["controller"].endswith("+ protection")
+    assert all(r["controller"].endswith("+ protection") for r in prot)
+    assert all(r["method"].endswith("+ protection") for r in prot)
+    assert record["config"]["protection"] == "env"
+    # the same trials (common random numbers), flown with other elevator commands
+    assert [r["trial_seed"] for r in own] == [r["trial_seed"] for r in prot]
+    assert [r["effort"] for r in own] != [r["effort"] for r in prot]
+
+
+def test_protection_value_is_checked() -> None:
+    with pytest.raises(ValueError, match="protection must be"):
+        eval_config_from_dict({"baselines": ["zero"], "protection": "always"})
