@@ -115,11 +115,11 @@ class EnvConfig:
         alpha_limiter: an angle-of-attack limiter between the policy and the elevator (an
             envelope protection of the flight computer, off by default as the paper): the
             elevator command is held at or above the floor delta_e,ref - half_range_e +
-            alpha_limit_gain * (alpha_m - alpha_limit_deg) (alpha_m the air-data probe's
-            measured alpha, positive elevator nose down), so beyond alpha_limit_deg the
-            nose-up authority shrinks, and alpha_limit_gain [rad of elevator per rad of alpha]
-            beyond it the limiter commands nose down on its own (docs/modelling.md, "Aircraft
-            interface", envelope protection).
+            alpha_limit_gain * (alpha_m - radians(alpha_limit_deg)) (alpha_m the air-data
+            probe's measured alpha [rad], positive elevator nose down; the gain in rad of
+            elevator per rad of alpha), so beyond alpha_limit_deg the nose-up authority
+            shrinks, and half_range_e / alpha_limit_gain beyond it the floor reaches the trim
+            elevator (docs/modelling.md, "Actions and rewards", envelope protection).
         speed_protection: a low-speed protection of the same kind on the throttle: the
             throttle command is held at or above delta_T,ref - half_range_T +
             protect_airspeed_gain * (protect_airspeed - V_m) (V_m the measured airspeed
