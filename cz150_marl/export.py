@@ -770,7 +770,7 @@ def _envelope_protection(env: Any) -> dict[str, Any] | None:
     ``env.speed_protection``; docs/modelling.md, "Actions and rewards"), or None without
     either: the graph outputs the command before them, as the policy computed it.
     """
-    if not (env.alpha_limiter or env.speed_protection):
+    if not env.protected:
         return None
     out: dict[str, Any] = {
         "applied": "after delta_cmd, by the flight computer (not in the graph), each floor "

@@ -357,8 +357,7 @@ class GameCore:
             dim=-1,
         )
         if noisy:
-            y = y + self.sensor_std * rng.normal(state["key"], state["t"], rng.CH_SENSOR,
-                                                 D.SENSOR_DIM, self.dtype)
+            y = y + self._sensor_noise(state)
         e_pos = self.bank.path_frame_error(y[:, D.SENSOR_POS], ref)
         err = torch.cat(
             (
@@ -399,9 +398,18 @@ class GameCore:
         _, alpha, beta = _air_data(relative_velocity(x, state["wind"], self.gust(state)))
         ab = torch.stack((alpha, beta), dim=-1)
         if noisy:
-            ab = ab + self.air_data_std * rng.normal(state["key"], state["t"], rng.CH_AIRDATA, 2,
-                                                     self.dtype)
+            ab = ab + self._probe_noise(state)
         return ab
+
+    def _sensor_noise(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The step's sensor noise (B, ``SENSOR_DIM``), in ``SENSOR_NAMES`` order."""
+        return self.sensor_std * rng.normal(state["key"], state["t"], rng.CH_SENSOR,
+                                            D.SENSOR_DIM, self.dtype)
+
+    def _probe_noise(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The step's air-data probe noise (B, 2) on alpha and beta [rad]."""
+        return self.air_data_std * rng.normal(state["key"], state["t"], rng.CH_AIRDATA, 2,
+                                              self.dtype)
 
     def privileged(self, state: dict[str, torch.Tensor], ref: Any = None) -> torch.Tensor:
         """The game's hidden variables for a centralised critic (B, 13), in [-1, 1]
@@ -551,27 +559,22 @@ class GameCore:
         """The flight computer's envelope protection on the command (B, 4), from the measured
         air data (the probe's alpha with the air-data channel's draw, the airspeed with the
         sensor channel's): ``env.alpha_limiter`` holds the elevator at or above
-        delta_e,ref - half_range_e + alpha_limit_gain (alpha_m - alpha_limit_deg);
+        delta_e,ref - half_range_e + alpha_limit_gain (alpha_m - radians(alpha_limit_deg));
         ``env.speed_protection`` holds the throttle at or above
         delta_T,ref - half_range_T + protect_airspeed_gain (protect_airspeed - V_m). Both
         floors stop at the command limits; unchanged with both off.
         """
-        alpha_on, speed_on = self.cfg.alpha_limiter, self.cfg.speed_protection
-        if not (alpha_on or speed_on):
+        if not self.cfg.protected:
             return cmd
         va, alpha, _ = _air_data(relative_velocity(state["x"], state["wind"], self.gust(state)))
-        key, t = state["key"], state["t"]
         parts = list(cmd.unbind(-1))
-        if alpha_on:
-            alpha = alpha + self.air_data_std[0] * rng.normal(key, t, rng.CH_AIRDATA, 2,
-                                                              self.dtype)[:, 0]
+        if self.cfg.alpha_limiter:
+            alpha = alpha + self._probe_noise(state)[:, 0]
             floor = (ref_cmd[:, 0] - self.action_half[0]
                      + self._alpha_gain * (alpha - self._alpha_limit))
             parts[0] = torch.minimum(torch.maximum(parts[0], floor), self.cmd_max[0])
-        if speed_on:
-            i = D.SENSOR_AIRSPEED
-            va = va + self.sensor_std[i] * rng.normal(key, t, rng.CH_SENSOR, D.SENSOR_DIM,
-                                                      self.dtype)[:, i]
+        if self.cfg.speed_protection:
+            va = va + self._sensor_noise(state)[:, D.SENSOR_AIRSPEED]
             floor = (ref_cmd[:, 3] - self.action_half[3]
                      + self.cfg.protect_airspeed_gain * (self.cfg.protect_airspeed - va))
             parts[3] = torch.minimum(torch.maximum(parts[3], floor), self.cmd_max[3])
