@@ -654,10 +654,12 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
     offset, scale = observation_normaliser(core)
     cfg = run.cfg
     units = (list(TRACKING_UNITS) + list(_CMD_UNITS) * 2 + ["-"] * 4 + ["1/m", "rad"])
+    shifted = " plus the path integrator's bias b_k (path_integrator)" if (
+        core.path_integrator) else ""
     desc = ([f"measured minus reference {n}" for n in TRACKING_NAMES[:7]]
             + ["position error along-track (path frame at s_k)",
-               "position error cross-track, positive right of the course",
-               "position error down (z - z_ref)"]
+               "position error cross-track, positive right of the course" + shifted,
+               "position error down (z - z_ref)" + shifted]
             + [f"measured minus reference specific force {n}" for n in TRACKING_NAMES[10:]]
             + [f"delta_cmd_ref {c} (trim command of the current segment)" for c in _CH]
             + [f"previous command delta_cmd_(k-1) {c} (as sent, after limits)" for c in _CH]
@@ -753,6 +755,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
                            "values as the observation's err_<name> before scaling)"}
         if cfg.env.integral_channels else None,
         "envelope_protection": _envelope_protection(cfg.env),
+        "path_integrator": _path_integrator(cfg.env),
         "trim_table": {
             "source": "cz150_marl.trim.trim(kappa, gamma, airspeed, aircraft) with the run's "
                       "aircraft config; delta_cmd_ref and the reference attitude/rates/f_b are "
@@ -789,6 +792,23 @@ def _envelope_protection(env: Any) -> dict[str, Any] | None:
             "protect_airspeed_m_s": env.protect_airspeed,
             "gain_rev_s_per_m_s": env.protect_airspeed_gain}
     return out
+
+
+def _path_integrator(env: Any) -> dict[str, Any] | None:
+    """The bias the flight computer adds to the cross-track and down error inputs
+    (``env.path_integrator``; docs/modelling.md, "Observation"), or None without it.
+    """
+    if not env.path_integrator:
+        return None
+    return {
+        "applied": "before the graph, by the flight computer: the observation's err_cross and "
+                   "err_down inputs (and the filtered channels of them) are the measured "
+                   "errors plus b_k; the bias state b_k is kept between steps",
+        "law": "b_0 = 0 at the start of a flight; b_(k+1) = clip(b_k + dt * gain * e_(k+1), "
+               "-limit, limit), e the measured (unbiased) cross-track and down errors [m]",
+        "dt_s": env.dt, "gain_per_s": env.path_integral_gain,
+        "limit_m": env.path_integral_limit,
+    }
 
 
 # ---------------------------------------------------------------------------- the command

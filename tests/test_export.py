@@ -23,11 +23,12 @@ ROOT = Path(__file__).resolve().parents[1]
 DEPLOY_REASON = "the 'deploy' extra is not installed: pip install 'cz150-marl[deploy]'"
 #: The smoke run observes what the quick recipe observes (the 30 default channels, then the
 #: filtered errors, softsign-squashed) and the air data after them, so the export is checked
-#: on the largest layout, with the envelope protection on (its laws go in the sidecar).
+#: on the largest layout, with the envelope protection and the path integrator on (their laws
+#: go in the sidecar).
 CHANNELS = ("V_r", "cross", "down")
 RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]",
               "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
-              "env.speed_protection=true")
+              "env.speed_protection=true", "env.path_integrator=true")
 
 
 def _need_deploy() -> None:
@@ -178,6 +179,9 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert prot["alpha_limiter"]["alpha_limit_deg"] == 12.0
     assert prot["speed_protection"]["protect_airspeed_m_s"] == 12.0
     assert "delta_E_ref - half_range_E" in prot["alpha_limiter"]["law"]
+    integ = side["path_integrator"]
+    assert integ["gain_per_s"] == 0.05 and integ["limit_m"] == 10.0 and integ["dt_s"] == 0.04
+    assert "path integrator" in side["input"]["channels"][8]["description"]
     assert side["dt"] == 0.04 and len(side["trim_table"]["trims"]) == 21
     assert side["source"]["config_hash"] == E.load_run(run_dir).config_hash
     assert side["versions"]["onnxruntime"] and side["versions"]["torch"] == torch.__version__

@@ -23,7 +23,7 @@ from cz150_marl.paths import GAMMA_REF, K_REF
 from cz150_marl.uncertainty import MODES
 
 __all__ = ["RewardConfig", "TerminationConfig", "InitialOffsetConfig", "EnvConfig",
-           "OBSERVATION_FIELDS", "env_config_from_dict"]
+           "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "env_config_from_dict"]
 
 
 @dataclass(frozen=True)
@@ -126,6 +126,15 @@ class EnvConfig:
             [m/s], the gain in rev/s per m/s), so below protect_airspeed the throttle cannot
             be pulled back as far, and further below the protection adds thrust on its own
             (off by default, as the paper).
+        path_integrator: integral action on the path error in the flight computer (off by
+            default, as the paper): the cross-track and down error channels the aircraft
+            observes are the measured errors plus a bias b, b_k+1 = clip(b_k + dt *
+            path_integral_gain * e_k+1, -path_integral_limit, path_integral_limit) (e the
+            measured cross-track / down error [m], b_0 = 0), so the policy steers onto the path
+            shifted by -b and a steady offset of the policy integrates away
+            (docs/modelling.md, "Observation"; docs/learning.md, section 5). The adversary and
+            the reward see the unbiased errors. path_integral_gain: [1/s].
+            path_integral_limit: the bound on |b| [m] (anti-windup).
         integral_channels: tracking-error channels (names of ``TRACKING_NAMES``, e.g.
             ``("V_r", "cross", "down")``) whose on-board low-pass filtered value the aircraft
             also observes (channels ``int_<name>`` after the layout's; default none, as the
@@ -186,6 +195,9 @@ class EnvConfig:
     speed_protection: bool = False
     protect_airspeed: float = 12.0
     protect_airspeed_gain: float = 30.0
+    path_integrator: bool = False
+    path_integral_gain: float = 0.05
+    path_integral_limit: float = 10.0
     integral_channels: tuple[str, ...] = ()
     integral_tau: float = 5.0
     integral_mode: str = "filter"
@@ -244,6 +256,15 @@ class EnvConfig:
         if not (self.protect_airspeed_gain > 0 and math.isfinite(self.protect_airspeed_gain)):
             raise ValueError(f"env.protect_airspeed_gain must be positive, "
                              f"got {self.protect_airspeed_gain!r}")
+        if not isinstance(self.path_integrator, bool):
+            raise ValueError(f"env.path_integrator must be true or false, "
+                             f"got {self.path_integrator!r}")
+        if not (self.path_integral_gain > 0 and math.isfinite(self.path_integral_gain)):
+            raise ValueError(f"env.path_integral_gain must be positive, "
+                             f"got {self.path_integral_gain!r}")
+        if not (self.path_integral_limit > 0 and math.isfinite(self.path_integral_limit)):
+            raise ValueError(f"env.path_integral_limit must be positive, "
+                             f"got {self.path_integral_limit!r}")
         unknown = [c for c in self.integral_channels if c not in TRACKING_NAMES]
         if unknown or len(set(self.integral_channels)) != len(self.integral_channels):
             raise ValueError(f"env.integral_channels must be distinct names of {TRACKING_NAMES}, "
@@ -334,7 +355,10 @@ class EnvConfig:
 #: with the same random numbers.
 OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
                       "air_data", "air_data_scale", "integral_channels", "integral_tau",
-                      "integral_mode", "integral_scale", "obs_squash")
+                      "integral_mode", "integral_scale", "obs_squash", "path_integrator",
+                      "path_integral_gain", "path_integral_limit")
+#: The path-error integrator's settings (a part of the observation's on-board processing).
+INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_limit")
 #: The aircraft policy's whole interface: its observation and the action-to-command map
 #: (``action_half_range``). Like the observation, the map changes no random number: a trial
 #: flies the same world under any setting of these.

@@ -21,6 +21,8 @@ seed, episode   (B,)         env seed and episode counter (for the next reset)
 integ           (B, I)       only with ``env.integral_channels`` (I of them): the filtered
                              (``integral_mode=leaky``: leakily integrated) measured tracking
                              errors those channels observe
+path_bias       (B, 2)       only with ``env.path_integrator``: the integrator's bias b on the
+                             observed cross-track and down errors [m]
 ==============  ===========  ===================================================================
 
 Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
@@ -187,6 +189,10 @@ class GameCore:
         self._integral_gain = cfg.dt / cfg.integral_tau
         # leaky integral: m + dt (e - m / tau) = m + (dt / tau) (tau e - m), the filter of tau e
         self._integral_input = cfg.integral_tau if cfg.integral_mode == "leaky" else 1.0
+        # the path-error integrator: b += dt * gain * e on the measured cross / down errors
+        self.path_integrator = bool(cfg.path_integrator)
+        self._bias_index = [TRACKING_NAMES.index("cross"), TRACKING_NAMES.index("down")]
+        self._bias_gain = cfg.dt * cfg.path_integral_gain
         self.aircraft_obs_names = cfg.aircraft_obs_names
         self.obs_dim = {"aircraft": len(self.aircraft_obs_names),
                         "adversary": len(ADVERSARY_OBS_NAMES)}
@@ -255,6 +261,8 @@ class GameCore:
         extra = {}
         if self.integral_index:
             extra["integ"] = torch.zeros(b, len(self.integral_index), dtype=dt, device=dev)
+        if self.path_integrator:
+            extra["path_bias"] = torch.zeros(b, 2, dtype=dt, device=dev)
         return {
             "x": x,
             "turb": turb,
@@ -440,6 +448,17 @@ class GameCore:
             return z / (1.0 + z.abs())
         return z.clamp(-1.0, 1.0)
 
+    def guidance_error(self, err: torch.Tensor, state: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The tracking error (B, 13) as the aircraft's policy reads it: with
+        ``env.path_integrator`` the cross-track and down entries plus the integrator's bias
+        ``state["path_bias"]`` (the path shifted by -b), else ``err`` itself.
+        """
+        if not self.path_integrator:
+            return err
+        i, j = self._bias_index
+        return torch.cat((err[:, :i], err[:, i:j + 1] + state["path_bias"], err[:, j + 1:]),
+                         dim=-1)
+
     def scaled_errors(self, err: torch.Tensor) -> torch.Tensor:
         """The tracking-error block of both agents' observations: ``squash(err / scale)``."""
         return self.squash(err / self.track_scale)
@@ -462,14 +481,18 @@ class GameCore:
             (B, 3) [m/s]; with ``env.integral_channels`` the filtered errors ``integral_error``
             (B, I) (the state's ``integ``: filtered up to the previous step, so a step's own
             error enters the next observation); with ``env.air_data`` the measured
-            ``air_data`` (B, 2) [rad] (:meth:`air_data`).
+            ``air_data`` (B, 2) [rad] (:meth:`air_data`); with ``env.path_integrator`` the
+            integrator's ``path_bias`` (B, 2) [m], which the aircraft's error block (not
+            ``tracking_error``, not the adversary's) includes (:meth:`guidance_error`).
         """
         err, _, ref = self._errors(state, noisy=True)
         e = self.scaled_errors(err)
+        g = self.guidance_error(err, state)
+        e_air = self.scaled_errors(g) if self.path_integrator else e
         cmd_prev = state["cmd_prev"]
         margin = self.margin(cmd_prev, ref.delta_cmd)
         parts = [
-            e,
+            e_air,
             (ref.delta_cmd - self.cmd_mid) / self.cmd_half,
             (cmd_prev - self.cmd_mid) / self.cmd_half,
             margin,
@@ -477,6 +500,8 @@ class GameCore:
             (ref.gamma / GAMMA_SCALE).unsqueeze(-1),
         ]
         extra = {}
+        if self.path_integrator:
+            extra["path_bias"] = state["path_bias"]
         if self.observe_ground_velocity:
             gv = self.ground_velocity_error(state, ref, noisy=True)
             parts.append(self.squash(gv / self.ground_velocity_scale))
@@ -507,10 +532,11 @@ class GameCore:
         """The aircraft observation in physical units (B, obs_dim), before scaling: tracking
         error, delta_cmd_ref, delta_cmd_{k-1}, margin, kappa, gamma[, ground-velocity error]
         [, filtered errors][, alpha, beta] (what an exported policy takes; ``obs`` =
-        ``observe(state)``).
+        ``observe(state)``; the tracking error as the policy reads it, :meth:`guidance_error`).
         """
         cmd_ref, cmd_prev = obs["cmd_ref"], state["cmd_prev"]
-        parts = [obs["tracking_error"], cmd_ref, cmd_prev, self.margin(cmd_prev, cmd_ref),
+        parts = [self.guidance_error(obs["tracking_error"], obs), cmd_ref, cmd_prev,
+                 self.margin(cmd_prev, cmd_ref),
                  obs["kappa"].unsqueeze(-1), obs["gamma"].unsqueeze(-1)]
         if self.observe_ground_velocity:
             parts.append(obs["ground_velocity_error"])
@@ -692,9 +718,14 @@ class GameCore:
         obs = self.observe(new)
         if self.integral_index:
             # the on-board filter of the measured errors (docs/modelling.md, "Observation")
-            meas = obs["tracking_error"][:, self.integral_index]
+            meas = self.guidance_error(obs["tracking_error"], obs)[:, self.integral_index]
             new["integ"] = state["integ"] + self._integral_gain * (
                 self._integral_input * meas - state["integ"])
+        if self.path_integrator:
+            # the integrator of the measured (unbiased) cross-track and down errors, clipped
+            lim = self.cfg.path_integral_limit
+            meas = obs["tracking_error"][:, self._bias_index]
+            new["path_bias"] = (state["path_bias"] + self._bias_gain * meas).clamp(-lim, lim)
         tc = self.cfg.termination
         euler = x_next[:, S.EULER]
         finite = torch.isfinite(x_next).all(-1) & torch.isfinite(obs["path_error"])

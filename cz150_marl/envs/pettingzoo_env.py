@@ -123,6 +123,9 @@ class Cz150ParallelEnv(ParallelEnv):
     (off by default) appends two last channels, ``alpha`` and ``beta``: the angle of attack
     and sideslip an air-data probe measures [rad] (noise ``disturbances.air_data_std``, 1 deg),
     offset 0, scale ``air_data_scale`` (0.35 rad), squashed as the error channels are.
+    ``path_integrator=True`` (off by default) adds the integrator's bias b to channels 8 and
+    9 (b_k+1 = clip(b_k + dt ``path_integral_gain`` e_k+1, +-``path_integral_limit``) on the
+    measured cross-track and down errors; the adversary's channels stay unbiased).
 
     =====  =============  ==============================================  =====  =========  ======
     index  name           meaning                                         unit   offset     scale

@@ -88,6 +88,9 @@ class EvalConfig:
             ``env``: the evaluation env's (``env.alpha_limiter``, ``env.speed_protection`` and
             their parameters) for every policy, e.g. to fly policies trained without it with
             it; such controllers are labelled ``+ protection`` in the tables.
+        integrator: the same choice for the path-error integrator (``env.path_integrator``,
+            ``env.path_integral_gain``, ``env.path_integral_limit``): ``trained`` (default) or
+            ``env``; such controllers are labelled ``+ integrator`` in the tables.
         adversary, example: nested configs. env, aircraft: evaluation environment.
 
     """
@@ -106,6 +109,7 @@ class EvalConfig:
     progress: bool = True
     figures: bool = True
     protection: str = "trained"
+    integrator: str = "trained"
     adversary: AdversaryConfig = field(default_factory=AdversaryConfig)
     example: ExampleConfig = field(default_factory=ExampleConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -131,6 +135,8 @@ class EvalConfig:
             raise ValueError("example.pattern must be [kappa, gamma]")
         if self.protection not in ("trained", "env"):
             raise ValueError(f"protection must be 'trained' or 'env', got {self.protection!r}")
+        if self.integrator not in ("trained", "env"):
+            raise ValueError(f"integrator must be 'trained' or 'env', got {self.integrator!r}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
 

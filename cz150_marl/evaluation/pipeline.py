@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from cz150_marl.envs.config import (
+    INTEGRATOR_FIELDS,
     INTERFACE_FIELDS,
     PROTECTION_FIELDS,
     TRAINING_FIELDS,
@@ -81,7 +82,8 @@ def _env_diff(a: Any, b: Any) -> list[str]:
 
 def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
     """The evaluation env with the aircraft interface controller c was trained with (with
-    ``protection=env`` the evaluation env's envelope protection instead of its own).
+    ``protection=env`` the evaluation env's envelope protection instead of its own, with
+    ``integrator=env`` its path-error integrator).
     """
     trained = c.info.get("env") if c.kind == "rl" else None
     if trained is None:
@@ -89,6 +91,8 @@ def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
     env = cfg.env.with_interface_of(trained)
     if cfg.protection == "env":
         env = env.replace(**{f: getattr(cfg.env, f) for f in PROTECTION_FIELDS})
+    if cfg.integrator == "env":
+        env = env.replace(**{f: getattr(cfg.env, f) for f in INTEGRATOR_FIELDS})
     return env
 
 
@@ -138,6 +142,10 @@ def collect_controllers(cfg: EvalConfig, device: torch.device
         if cfg.protection == "env" and any(getattr(c.info["env"], f) != getattr(cfg.env, f)
                                            for f in PROTECTION_FIELDS):
             tag = "+ protection" if cfg.env.protected else "without protection"
+            c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
+        if cfg.integrator == "env" and any(getattr(c.info["env"], f) != getattr(cfg.env, f)
+                                           for f in INTEGRATOR_FIELDS):
+            tag = "+ integrator" if cfg.env.path_integrator else "without integrator"
             c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
         diff = _env_diff(c.info["env"], cfg.env)
         if diff:

@@ -36,3 +36,21 @@ def test_protection_from_the_env_is_flown_and_labelled(smoke_run, tmp_path) -> N
 def test_protection_value_is_checked() -> None:
     with pytest.raises(ValueError, match="protection must be"):
         eval_config_from_dict({"baselines": ["zero"], "protection": "always"})
+
+
+def test_integrator_from_the_env_is_flown_and_labelled(smoke_run, tmp_path) -> None:
+    """``integrator=env``: the evaluation env's path-error integrator for every trained
+    policy (the smoke run trained without it), labelled; the same trials, other commands."""
+    env = {"path_integrator": True, "path_integral_gain": 2.0}
+    _, own = _rows(smoke_run, tmp_path / "trained", env=env)
+    record, integ = _rows(smoke_run, tmp_path / "env", env=env, integrator="env")
+    assert not own[0]["controller"].endswith("+ integrator")
+    assert all(r["controller"].endswith("+ integrator") for r in integ)
+    assert record["config"]["integrator"] == "env"
+    assert [r["trial_seed"] for r in own] == [r["trial_seed"] for r in integ]
+    assert [r["effort"] for r in own] != [r["effort"] for r in integ]
+
+
+def test_integrator_value_is_checked() -> None:
+    with pytest.raises(ValueError, match="integrator must be"):
+        eval_config_from_dict({"baselines": ["zero"], "integrator": "on"})
