@@ -796,7 +796,7 @@ def _envelope_protection(env: Any) -> dict[str, Any] | None:
 
 def _path_integrator(env: Any) -> dict[str, Any] | None:
     """The bias the flight computer adds to the cross-track and down error inputs
-    (``env.path_integrator``; docs/modelling.md, "Observation"), or None without it.
+    (``env.path_integrator``; docs/modelling.md, "Observations"), or None without it.
     """
     if not env.path_integrator:
         return None

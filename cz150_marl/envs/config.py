@@ -132,7 +132,7 @@ class EnvConfig:
             path_integral_gain * e_k+1, -path_integral_limit, path_integral_limit) (e the
             measured cross-track / down error [m], b_0 = 0), so the policy steers onto the path
             shifted by -b and a steady offset of the policy integrates away
-            (docs/modelling.md, "Observation"; docs/learning.md, section 5). The adversary and
+            (docs/modelling.md, "Observations"; docs/learning.md, section 5). The adversary and
             the reward see the unbiased errors. path_integral_gain: [1/s].
             path_integral_limit: the bound on |b| [m] (anti-windup).
         integral_channels: tracking-error channels (names of ``TRACKING_NAMES``, e.g.
@@ -145,7 +145,7 @@ class EnvConfig:
             is tau times a constant error (integral action; docs/modelling.md).
             integral_scale: the scale each filtered channel is divided by before clipping to
             [-1, 1]; empty = the channel's ``tracking_scale`` (docs/modelling.md,
-            "Observation").
+            "Observations").
         obs_squash: how the scaled error channels (tracking errors, ground velocity, filtered
             errors) are bounded: "clip" to [-1, 1] (default) or "softsign", z / (1 + |z|),
             which keeps the size of a large error visible (docs/modelling.md, "Observations").

@@ -717,7 +717,7 @@ class GameCore:
         # ---- termination and truncation (docs/modelling.md, "Reset and termination")
         obs = self.observe(new)
         if self.integral_index:
-            # the on-board filter of the measured errors (docs/modelling.md, "Observation")
+            # the on-board filter of the measured errors (docs/modelling.md, "Observations")
             meas = self.guidance_error(obs["tracking_error"], obs)[:, self.integral_index]
             new["integ"] = state["integ"] + self._integral_gain * (
                 self._integral_input * meas - state["integ"])
