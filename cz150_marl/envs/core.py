@@ -448,15 +448,17 @@ class GameCore:
             return z / (1.0 + z.abs())
         return z.clamp(-1.0, 1.0)
 
-    def guidance_error(self, err: torch.Tensor, state: dict[str, torch.Tensor]) -> torch.Tensor:
+    def guidance_error(self, err: torch.Tensor, source: dict[str, torch.Tensor]
+                       ) -> torch.Tensor:
         """The tracking error (B, 13) as the aircraft's policy reads it: with
         ``env.path_integrator`` the cross-track and down entries plus the integrator's bias
-        ``state["path_bias"]`` (the path shifted by -b), else ``err`` itself.
+        ``source["path_bias"]`` (``source`` a state or its observation, which both carry it;
+        the path shifted by -b), else ``err`` itself.
         """
         if not self.path_integrator:
             return err
         i, j = self._bias_index
-        return torch.cat((err[:, :i], err[:, i:j + 1] + state["path_bias"], err[:, j + 1:]),
+        return torch.cat((err[:, :i], err[:, i:j + 1] + source["path_bias"], err[:, j + 1:]),
                          dim=-1)
 
     def scaled_errors(self, err: torch.Tensor) -> torch.Tensor:

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import pytest
 import torch
+from _compare import aircraft_observations_match
 
 from cz150_marl.envs import EnvConfig, GameCore
 from cz150_marl.envs.channels import TRACKING_NAMES, aircraft_obs_names
-from cz150_marl.envs.pettingzoo_env import parallel_env
-from cz150_marl.envs.torchrl_env import make_torchrl_env
 
 CHANNELS = ("V_r", "cross", "down")
 
@@ -97,20 +96,5 @@ def test_leaky_mode_integrates_the_measured_errors() -> None:
 @pytest.mark.parametrize("mode", ["filter", "leaky"])
 def test_pettingzoo_equals_the_native_env_with_the_filter(mode) -> None:
     options = dict(uncertainty="stochastic", integral_channels=CHANNELS, integral_mode=mode)
-    env = make_torchrl_env(2, seed=5, **options)
-    td = env.reset()
-    pz = parallel_env(fast=False, **options)
-    obs, _ = pz.reset(seed=5)
-    assert obs["aircraft"].shape == (33,)
-    assert torch.equal(torch.from_numpy(obs["aircraft"]), td["aircraft", "observation"][0, 0])
-    steps = 0
-    for _ in range(30):
-        steps += 1
-        td["aircraft", "action"] = torch.full((2, 1, 4), 0.02)
-        out, td = env.step_and_maybe_reset(td)
-        obs, _, term, trunc, _ = pz.step({"aircraft": torch.full((4,), 0.02).numpy()})
-        assert torch.equal(torch.from_numpy(obs["aircraft"]),
-                           out["next", "aircraft", "observation"][0, 0])
-        if term["aircraft"] or trunc["aircraft"]:
-            break
+    steps = aircraft_observations_match(options, seed=5, action=0.02, max_steps=30, obs_dim=33)
     assert steps > 5

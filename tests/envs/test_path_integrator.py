@@ -6,11 +6,10 @@ from __future__ import annotations
 
 import pytest
 import torch
+from _compare import aircraft_observations_match
 
 from cz150_marl.envs import EnvConfig, GameCore
 from cz150_marl.envs.channels import TRACKING_NAMES
-from cz150_marl.envs.pettingzoo_env import parallel_env
-from cz150_marl.envs.torchrl_env import make_torchrl_env
 from cz150_marl.export import observation_normaliser
 
 CROSS, DOWN = TRACKING_NAMES.index("cross"), TRACKING_NAMES.index("down")
@@ -124,19 +123,5 @@ def test_filtered_channels_filter_the_shifted_error() -> None:
 
 def test_pettingzoo_equals_the_native_env_with_the_integrator() -> None:
     options = dict(uncertainty="stochastic", path_integrator=True, path_integral_gain=1.0)
-    env = make_torchrl_env(2, seed=7, **options)
-    td = env.reset()
-    pz = parallel_env(fast=False, **options)
-    obs, _ = pz.reset(seed=7)
-    assert torch.equal(torch.from_numpy(obs["aircraft"]), td["aircraft", "observation"][0, 0])
-    steps = 0
-    for _ in range(40):
-        steps += 1
-        td["aircraft", "action"] = torch.full((2, 1, 4), 0.05)
-        out, td = env.step_and_maybe_reset(td)
-        obs, _, term, trunc, _ = pz.step({"aircraft": torch.full((4,), 0.05).numpy()})
-        assert torch.equal(torch.from_numpy(obs["aircraft"]),
-                           out["next", "aircraft", "observation"][0, 0])
-        if term["aircraft"] or trunc["aircraft"]:
-            break
+    steps = aircraft_observations_match(options, seed=7, action=0.05, max_steps=40)
     assert steps > 5
