@@ -18,8 +18,10 @@ observation (input)    (N, 27+)    *physical* aircraft observation, channels in 
                                    [rad]; with ``ground_velocity`` (the default) also the
                                    GPS ground-velocity error in the path frame (3) [m/s];
                                    then the filtered errors of ``env.integral_channels``;
-                                   with ``env.air_data`` last the measured angle of attack
-                                   and sideslip (2) [rad]
+                                   with ``env.air_data`` the measured angle of attack
+                                   and sideslip (2) [rad]; with ``env.path_preview`` last
+                                   the next segment's kappa [1/m], gamma [rad] and the
+                                   arc length to its start [m]
 action                 (N, 4)      the policy mean in normalised units (unclipped), float32
 delta_cmd_offset       (N, 4)      float64: delta_cmd - delta_cmd_ref [rad, rad, rad,
                                    rev/s], exactly what the simulator applies:
@@ -340,6 +342,9 @@ def observation_normaliser(core: GameCore) -> tuple[torch.Tensor, torch.Tensor]:
     if core.observe_air_data:
         offset = torch.cat((offset, zeros(core.air_data_dim)))
         scale = torch.cat((scale, core.air_data_scale.to(f)))
+    if core.path_preview:
+        offset = torch.cat((offset, zeros(core.preview_dim)))
+        scale = torch.cat((scale, core.preview_scale.to(f)))
     return offset.to(f), scale.to(f)
 
 
@@ -681,6 +686,11 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         units += ["rad", "rad"]
         desc += ["angle of attack alpha of the air-data probe (measured, not an error)",
                  "sideslip beta of the air-data probe (measured, not an error)"]
+    if core.path_preview:
+        units += ["1/m", "rad", "m"]
+        desc += ["path curvature kappa of the flight plan's next segment",
+                 "flight-path angle gamma of the next segment",
+                 "arc length from the virtual vehicle's s to the next segment's start"]
     channels = [
         {"index": i, "name": n, "unit": u, "offset": float(o), "scale": float(s),
          "description": d}

@@ -399,6 +399,23 @@ class PathBank:
             gamma=self.seg_kg[pattern, seg, 1],
         )
 
+    def preview(self, pattern: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+        """The next segment seen from arc length s (B,) of patterns ``pattern`` (B,) long:
+        (B, 3) its kappa [1/m], its gamma [rad] and the arc length left to its start [m].
+
+        After T2 the next segment is the next lap's S1 (the loop is closed), so the preview
+        never runs out, on the second lap included.
+        """
+        length = self.lengths[pattern]
+        s = torch.minimum(torch.clamp(s, min=0.0), 2.0 * length)
+        _, local = self._split_laps(s, length)
+        seg = (local.unsqueeze(-1) >= self.seg_starts[pattern, 1:]).sum(-1)
+        nxt = (seg + 1) % self.seg_starts.shape[1]
+        ends = torch.cat((self.seg_starts[pattern, 1:], length.unsqueeze(-1)), dim=-1)
+        to_next = (ends.gather(1, seg.unsqueeze(-1)).squeeze(-1) - local).clamp(min=0.0)
+        kg = self.seg_kg[pattern, nxt]
+        return torch.stack((kg[:, 0], kg[:, 1], to_next), dim=-1)
+
     @staticmethod
     def _split_laps(s: torch.Tensor, length: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(on the second lap (B,) bool, arc length within the lap (B,) in [0, length])."""

@@ -22,13 +22,13 @@ from cz150_marl import export as E
 ROOT = Path(__file__).resolve().parents[1]
 DEPLOY_REASON = "the 'deploy' extra is not installed: pip install 'cz150-marl[deploy]'"
 #: The smoke run observes what the quick recipe observes (the 30 default channels, then the
-#: filtered errors, softsign-squashed) and the air data after them, so the export is checked
-#: on the largest layout, with the envelope protection and the path integrator on (their laws
-#: go in the sidecar).
+#: filtered errors, softsign-squashed), the air data and the path preview after them, so the
+#: export is checked on the largest layout, with the envelope protection and the path
+#: integrator on (their laws go in the sidecar).
 CHANNELS = ("V_r", "cross", "down")
 RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]",
               "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
-              "env.speed_protection=true", "env.path_integrator=true")
+              "env.speed_protection=true", "env.path_integrator=true", "env.path_preview=true")
 
 
 def _need_deploy() -> None:
@@ -65,7 +65,7 @@ def test_checkpoint_and_policy_file_give_the_same_policy(run_dir):
     a = E.load_run(run_dir)  # policies/aircraft.pt
     b = E.load_run(run_dir, "checkpoints/last.pt")
     assert a.checkpoint.name == "aircraft.pt" and b.checkpoint.name == "last.pt"
-    x = torch.randn(16, 35).clamp(-1, 1)
+    x = torch.randn(16, a.aircraft.mean[0].in_features).clamp(-1, 1)
     with torch.no_grad():
         assert torch.equal(a.aircraft.mean(x), b.aircraft.mean(x))
     assert b.adversary is not None and a.config_hash == b.config_hash
@@ -164,11 +164,14 @@ def test_export_parity_and_sidecar(exported, run_dir):
     names = [c["name"] for c in side["input"]["channels"]]
     from cz150_marl.envs.channels import aircraft_obs_names
 
-    assert names == list(aircraft_obs_names("ground_velocity", CHANNELS, air_data=True))
-    assert names[-5:] == ["int_V_r", "int_cross", "int_down", "alpha", "beta"]
-    assert [c["scale"] for c in side["input"]["channels"][-5:]] == pytest.approx(
-        [2.0, 2.0, 2.0, 0.35, 0.35])
-    assert [c["unit"] for c in side["input"]["channels"][-2:]] == ["rad", "rad"]
+    assert names == list(aircraft_obs_names("ground_velocity", CHANNELS, air_data=True,
+                                            path_preview=True))
+    assert names[-8:] == ["int_V_r", "int_cross", "int_down", "alpha", "beta", "next_kappa",
+                          "next_gamma", "to_next"]
+    assert [c["scale"] for c in side["input"]["channels"][-8:]] == pytest.approx(
+        [2.0, 2.0, 2.0, 0.35, 0.35, 0.02, 0.21, 100.0])
+    assert [c["unit"] for c in side["input"]["channels"][-5:]] == ["rad", "rad", "1/m", "rad",
+                                                                  "m"]
     assert side["error_filter"]["channels"] == list(CHANNELS)
     assert side["error_filter"]["tau_s"] == 5.0 and side["input"]["obs_squash"] == "softsign"
     assert side["error_filter"]["mode"] == "filter"

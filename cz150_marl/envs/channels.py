@@ -13,7 +13,7 @@ from cz150_marl.physics.state import DELTA_C_NAMES
 __all__ = ["TRACKING_NAMES", "TRACKING_SCALE", "WIDE_TRACKING_SCALE", "TRACKING_UNITS",
            "AIRCRAFT_OBS_NAMES", "PRIVILEGED_NAMES", "PRIVILEGED_SCALE",
            "GROUND_VELOCITY_NAMES", "GROUND_VELOCITY_SCALE", "AIR_DATA_NAMES", "AIR_DATA_SCALE",
-           "OBSERVATIONS",
+           "PREVIEW_NAMES", "PREVIEW_SCALE", "OBSERVATIONS",
            "aircraft_obs_names", "ADVERSARY_OBS_NAMES", "REWARD_TERMS", "KAPPA_SCALE",
            "GAMMA_SCALE"]
 
@@ -59,17 +59,29 @@ PRIVILEGED_NAMES = (tuple(f"true_{n}" for n in DELTA_C_NAMES)
                        "delay"))
 #: Scales of the wind and gust entries [m/s] (squashed as the errors are).
 PRIVILEGED_SCALE = {"wind": 10.0, "gust": 5.0}
+#: Path preview (``env.path_preview``): the flight plan's next segment, which the flight
+#: computer knows exactly (it is the plan, not a measurement): its curvature kappa [1/m] and
+#: flight-path angle gamma [rad], and the arc length left to its start [m] (from the virtual
+#: vehicle's s). A memoryless policy that sees only the current segment meets every turn
+#: entry and exit as a step in its reference; with the preview it can roll in or out ahead
+#: of it (docs/learning.md, section 5).
+PREVIEW_NAMES = ("next_kappa", "next_gamma", "to_next")
+#: Default scale of ``to_next`` [m] (``env.preview_scale``, about 4.8 s at 21 m/s); kappa and
+#: gamma use KAPPA_SCALE and GAMMA_SCALE.
+PREVIEW_SCALE = 100.0
 #: Aircraft observation layouts: the paper's 27 channels, or those plus the ground velocity.
 OBSERVATIONS = ("paper", "ground_velocity")
 
 
 def aircraft_obs_names(observation: str = "paper",
                        integral_channels: tuple[str, ...] = (),
-                       air_data: bool = False) -> tuple[str, ...]:
+                       air_data: bool = False, path_preview: bool = False
+                      ) -> tuple[str, ...]:
     """Channel names of the aircraft observation for an ``env.observation`` layout, followed
-    by ``int_<name>`` for each of ``env.integral_channels`` (the filtered tracking errors) and,
-    with ``env.air_data``, the measured ``alpha`` and ``beta`` (always last, so a policy
-    trained without them widens with zero weights: docs/training.md, "Warm starts").
+    by ``int_<name>`` for each of ``env.integral_channels`` (the filtered tracking errors),
+    with ``env.air_data`` the measured ``alpha`` and ``beta``, and with ``env.path_preview``
+    the next segment's :data:`PREVIEW_NAMES` (these two blocks last, in that order, so a
+    policy trained without them widens with zero weights: docs/training.md, "Warm starts").
     """
     if observation == "paper":
         names = AIRCRAFT_OBS_NAMES
@@ -78,7 +90,8 @@ def aircraft_obs_names(observation: str = "paper",
     else:
         raise ValueError(f"env.observation must be one of {OBSERVATIONS}, got {observation!r}")
     names = names + tuple(f"int_{n}" for n in integral_channels)
-    return names + (AIR_DATA_NAMES if air_data else ())
+    return (names + (AIR_DATA_NAMES if air_data else ())
+            + (PREVIEW_NAMES if path_preview else ()))
 
 
 ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + DELTA_C_NAMES

@@ -15,6 +15,7 @@ from cz150_marl.disturbances import DisturbanceConfig
 from cz150_marl.envs.channels import (
     AIR_DATA_SCALE,
     GROUND_VELOCITY_SCALE,
+    PREVIEW_SCALE,
     TRACKING_NAMES,
     TRACKING_SCALE,
     aircraft_obs_names,
@@ -135,6 +136,11 @@ class EnvConfig:
             (docs/modelling.md, "Observations"; docs/learning.md, section 5). The adversary and
             the reward see the unbiased errors. path_integral_gain: [1/s].
             path_integral_limit: the bound on |b| [m] (anti-windup).
+        path_preview: the aircraft also observes the flight plan's next segment (off by
+            default, as the paper): its kappa / 0.02 and gamma / 0.21 and the arc length to
+            its start divided by ``preview_scale`` [m], channels ``next_kappa``,
+            ``next_gamma``, ``to_next`` after all others, squashed as the errors are
+            (docs/modelling.md, "Observations"; docs/learning.md, section 5).
         integral_channels: tracking-error channels (names of ``TRACKING_NAMES``, e.g.
             ``("V_r", "cross", "down")``) whose on-board low-pass filtered value the aircraft
             also observes (channels ``int_<name>`` after the layout's; default none, as the
@@ -195,6 +201,8 @@ class EnvConfig:
     speed_protection: bool = False
     protect_airspeed: float = 12.0
     protect_airspeed_gain: float = 30.0
+    path_preview: bool = False
+    preview_scale: float = PREVIEW_SCALE
     path_integrator: bool = False
     path_integral_gain: float = 0.05
     path_integral_limit: float = 10.0
@@ -256,6 +264,11 @@ class EnvConfig:
         if not (self.protect_airspeed_gain > 0 and math.isfinite(self.protect_airspeed_gain)):
             raise ValueError(f"env.protect_airspeed_gain must be positive, "
                              f"got {self.protect_airspeed_gain!r}")
+        if not isinstance(self.path_preview, bool):
+            raise ValueError(f"env.path_preview must be true or false, "
+                             f"got {self.path_preview!r}")
+        if not (self.preview_scale > 0 and math.isfinite(self.preview_scale)):
+            raise ValueError(f"env.preview_scale must be positive, got {self.preview_scale!r}")
         if not isinstance(self.path_integrator, bool):
             raise ValueError(f"env.path_integrator must be true or false, "
                              f"got {self.path_integrator!r}")
@@ -324,7 +337,8 @@ class EnvConfig:
         """The aircraft observation's channel names under this config (its layout, filtered
         errors and air data: :func:`cz150_marl.envs.channels.aircraft_obs_names`).
         """
-        return aircraft_obs_names(self.observation, self.integral_channels, self.air_data)
+        return aircraft_obs_names(self.observation, self.integral_channels, self.air_data,
+                                  self.path_preview)
 
     def replace(self, **changes: Any) -> EnvConfig:
         return dataclasses.replace(self, **changes)
@@ -356,7 +370,8 @@ class EnvConfig:
 OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
                       "air_data", "air_data_scale", "integral_channels", "integral_tau",
                       "integral_mode", "integral_scale", "obs_squash", "path_integrator",
-                      "path_integral_gain", "path_integral_limit")
+                      "path_integral_gain", "path_integral_limit", "path_preview",
+                      "preview_scale")
 #: The path-error integrator's settings (a part of the observation's on-board processing).
 INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_limit")
 #: The aircraft policy's whole interface: its observation and the action-to-command map

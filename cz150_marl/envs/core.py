@@ -55,6 +55,7 @@ from cz150_marl.envs.channels import (
     GROUND_VELOCITY_SCALE,
     KAPPA_SCALE,
     OBSERVATIONS,
+    PREVIEW_NAMES,
     PRIVILEGED_NAMES,
     PRIVILEGED_SCALE,
     REWARD_TERMS,
@@ -171,6 +172,10 @@ class GameCore:
         self.air_data_scale = torch.tensor(cfg.air_data_scale, dtype=dt, device=self.device)
         self.observe_air_data = bool(cfg.air_data)
         self.air_data_dim = len(AIR_DATA_NAMES) if cfg.air_data else 0  # the trailing channels
+        self.path_preview = bool(cfg.path_preview)
+        self.preview_dim = len(PREVIEW_NAMES) if cfg.path_preview else 0  # the last channels
+        self.preview_scale = torch.tensor((KAPPA_SCALE, GAMMA_SCALE, cfg.preview_scale),
+                                          dtype=dt, device=self.device)
         self.track_scale = torch.tensor(cfg.tracking_scale, dtype=dt, device=self.device)
         rc = cfg.reward
         self.k1 = torch.tensor([rc.k1_rates] * 3 + [rc.k1_attitude] * 3 + [rc.k1_position] * 3,
@@ -485,7 +490,9 @@ class GameCore:
             error enters the next observation); with ``env.air_data`` the measured
             ``air_data`` (B, 2) [rad] (:meth:`air_data`); with ``env.path_integrator`` the
             integrator's ``path_bias`` (B, 2) [m], which the aircraft's error block (not
-            ``tracking_error``, not the adversary's) includes (:meth:`guidance_error`).
+            ``tracking_error``, not the adversary's) includes (:meth:`guidance_error`); with
+            ``env.path_preview`` the next segment's ``preview`` (B, 3) (kappa [1/m], gamma
+            [rad], arc length to its start [m]; :meth:`PathBank.preview`).
         """
         err, _, ref = self._errors(state, noisy=True)
         e = self.scaled_errors(err)
@@ -515,6 +522,10 @@ class GameCore:
             ab = self.air_data(state, noisy=True)
             parts.append(self.squash(ab / self.air_data_scale))
             extra["air_data"] = ab
+        if self.path_preview:
+            pv = self.bank.preview(state["pattern"], state["s"])
+            parts.append(self.squash(pv / self.preview_scale))
+            extra["preview"] = pv
         obs_air = torch.cat(parts, dim=-1)
         obs_adv = torch.cat((e, self.process.normalise(state["delta_c"])), dim=-1)
         true_pos_err = state["x"][:, S.POS] - ref.position
@@ -533,8 +544,9 @@ class GameCore:
                         obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """The aircraft observation in physical units (B, obs_dim), before scaling: tracking
         error, delta_cmd_ref, delta_cmd_{k-1}, margin, kappa, gamma[, ground-velocity error]
-        [, filtered errors][, alpha, beta] (what an exported policy takes; ``obs`` =
-        ``observe(state)``; the tracking error as the policy reads it, :meth:`guidance_error`).
+        [, filtered errors][, alpha, beta][, next kappa, next gamma, to next] (what an
+        exported policy takes; ``obs`` = ``observe(state)``; the tracking error as the policy
+        reads it, :meth:`guidance_error`).
         """
         cmd_ref, cmd_prev = obs["cmd_ref"], state["cmd_prev"]
         parts = [self.guidance_error(obs["tracking_error"], obs), cmd_ref, cmd_prev,
@@ -546,6 +558,8 @@ class GameCore:
             parts.append(obs["integral_error"])
         if self.observe_air_data:
             parts.append(obs["air_data"])
+        if self.path_preview:
+            parts.append(obs["preview"])
         return torch.cat(parts, dim=-1)
 
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:

@@ -126,6 +126,10 @@ class Cz150ParallelEnv(ParallelEnv):
     ``path_integrator=True`` (off by default) adds the integrator's bias b to channels 8 and
     9 (b_k+1 = clip(b_k + dt ``path_integral_gain`` e_k+1, +-``path_integral_limit``) on the
     measured cross-track and down errors; the adversary's channels stay unbiased).
+    ``path_preview=True`` (off by default) appends three last channels, after the air data:
+    the flight plan's next segment, ``next_kappa`` [1/m] (scale 0.02), ``next_gamma`` [rad]
+    (scale 0.21) and ``to_next``, the arc length to its start [m] (scale ``preview_scale``,
+    100 m), offset 0, squashed as the error channels are.
 
     =====  =============  ==============================================  =====  =========  ======
     index  name           meaning                                         unit   offset     scale

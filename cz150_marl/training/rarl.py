@@ -493,18 +493,21 @@ class Trainer:
     def _widened(self, g: str, net: str, state: dict[str, torch.Tensor]
                  ) -> dict[str, torch.Tensor]:
         """A source network fitted to inputs this run has and the source lacks, all trailing:
-        the air data (``env.air_data``, the aircraft's last two observation channels) and, for
-        a privileged critic (``ppo.critic_observation=privileged``), the hidden variables
-        after the observation. The first layer's weights on the new inputs start at zero, so
-        the warm-started network computes what the source did and learns to use them. Only a
-        source that reads the observation without them is widened (a privileged source critic
-        is loaded as it is); any other state dict is returned as it is.
+        the air data and the path preview (``env.air_data``, ``env.path_preview``, the
+        aircraft's last observation channels: a source without the preview, or without both)
+        and, for a privileged critic (``ppo.critic_observation=privileged``), the hidden
+        variables after the observation. The first layer's weights on the new inputs start at
+        zero, so the warm-started network computes what the source did and learns to use them.
+        Only a source that reads the observation without them is widened (a privileged source
+        critic is loaded as it is); any other state dict is returned as it is.
         """
-        od = self.env.core.obs_dim[g]
-        air = self.env.core.air_data_dim if g == "aircraft" else 0
-        want_in = od + (self.env.core.privileged_dim if net == "critic" and self.privileged
-                        else 0)
-        source_in = {od - air} if net == "actor" else {od - air, od}
+        core = self.env.core
+        od = core.obs_dim[g]
+        air, prev = (core.air_data_dim, core.preview_dim) if g == "aircraft" else (0, 0)
+        want_in = od + (core.privileged_dim if net == "critic" and self.privileged else 0)
+        source_in = {od - prev, od - prev - air}
+        if net == "critic":
+            source_in.add(od)
         own = (self.actor if net == "actor" else self.critic)[g].state_dict()
         out = dict(state)
         for k, w in state.items():

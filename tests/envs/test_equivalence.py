@@ -162,15 +162,17 @@ def test_state_is_the_native_critic_observation():
 @pytest.mark.slow
 def test_extended_observation_matches():
     """The optional aircraft channels (the quick recipe's filtered errors, softsign, and the
-    air data), the envelope protection (thresholds low enough to act often) and the path-error
-    integrator agree too:
+    air data, the path preview), the envelope protection (thresholds low enough to act often)
+    and the path-error integrator agree too:
     both envs observe and act through the one core."""
     options = dict(uncertainty="adversarial", air_data=True, obs_squash="softsign",
                    integral_channels=("V_r", "cross", "down"), integral_scale=(2.0, 2.0, 2.0),
                    alpha_limiter=True, alpha_limit_deg=6.0, speed_protection=True,
-                   protect_airspeed=18.0, path_integrator=True, path_integral_gain=0.5)
+                   protect_airspeed=18.0, path_integrator=True, path_integral_gain=0.5,
+                   path_preview=True)
     env = make_torchrl_env(N_ENVS, seed=SEED, **options)
-    assert env.core.aircraft_obs_names[-2:] == ("alpha", "beta")
+    assert env.core.aircraft_obs_names[-5:] == ("alpha", "beta", "next_kappa", "next_gamma",
+                                                "to_next")
     table = action_table(env.groups, int(env.core.n_steps.max()),
                          {"aircraft": 1.0, "adversary": 1.0})
     episodes = record_native(env, table, max_steps=400, stop_after_second=25)

@@ -1,4 +1,5 @@
-"""``train.init_from`` into a run that observes the air data (``env.air_data``)."""
+"""``train.init_from`` into a run that observes more trailing channels: the air data
+(``env.air_data``) and the path preview (``env.path_preview``)."""
 
 from __future__ import annotations
 
@@ -31,3 +32,27 @@ def test_a_policy_without_air_data_widens_into_one_with_it(tmp_path) -> None:
         v_plain = plain.critic["aircraft"].module(obs)
         v_warm = warm.critic["aircraft"].module(torch.cat((obs, ab, extra), -1))
         torch.testing.assert_close(v_plain, v_warm, atol=1e-6, rtol=0)
+
+
+def test_a_policy_widens_into_the_path_preview(tmp_path) -> None:
+    """From a source without the preview (with or without the air data) the preview's three
+    input columns start at zero: the warm-started actor acts as the source did."""
+    for env in ({}, {"air_data": True}):
+        source = tmp_path / f"source{len(env)}"
+        Trainer(tiny_config(seed=3, env=env), source).run()
+        plain = Trainer(tiny_config(seed=3, env=env), tmp_path / f"probe{len(env)}")
+        plain.load_checkpoint(source / "checkpoints" / "last.pt")
+        od = plain.env.core.obs_dim["aircraft"]
+        warm = Trainer(tiny_config(seed=4, env={"air_data": True, "path_preview": True}),
+                       tmp_path / f"warm{len(env)}")
+        new = warm.env.core.obs_dim["aircraft"] - od
+        assert new == (3 if env else 5)
+        assert warm.init_weights(str(source)) == ["aircraft"]
+        obs = torch.rand(5, 1, od) * 2 - 1
+        extra = torch.rand(5, 1, new) * 2 - 1
+        torch.testing.assert_close(plain.actor["aircraft"].module[0].module(obs),
+                                   warm.actor["aircraft"].module[0].module(
+                                       torch.cat((obs, extra), -1)))
+        torch.testing.assert_close(plain.critic["aircraft"].module(obs),
+                                   warm.critic["aircraft"].module(torch.cat((obs, extra), -1)),
+                                   atol=1e-6, rtol=0)
