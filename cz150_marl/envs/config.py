@@ -37,6 +37,10 @@ class RewardConfig:
         k1_position, k2_position: along-, cross-track and vertical terms (1/m).
         k1_airspeed, k2_airspeed: an airspeed term k1 exp(-k2 abs(V_r - V_r,nom)) (1/(m/s));
             not in the paper (k1 = 0 there), an option of this project (docs/learning.md).
+        k_path: weight of a linear path-error penalty -k_path * |p - p_ref| (1/m), added to
+            the ``tracking_position`` term; not in the paper (0 there), an option of this
+            project (docs/learning.md, section 5): the paper's exp(-0.37 e) terms are nearly
+            flat beyond ~8 m, so they barely tell a 10 m excursion from a 15 m one.
         k3: weight of the log control-margin barrier. k4: weight of the command-rate penalty
             (on commands normalised per channel by the half-width of the limit box).
         margin_eps: the 1e-6 inside log(m + eps).
@@ -54,10 +58,15 @@ class RewardConfig:
     k2_position: float = 0.37
     k1_airspeed: float = 0.0
     k2_airspeed: float = 0.5
+    k_path: float = 0.0
     k3: float = 0.05
     k4: float = 0.2
     margin_eps: float = 1e-6
     termination_penalty: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.k_path >= 0 and math.isfinite(self.k_path)):
+            raise ValueError(f"env.reward.k_path must be non-negative, got {self.k_path!r}")
 
 
 @dataclass(frozen=True)

@@ -724,7 +724,7 @@ class GameCore:
         terms = {
             "tracking_rates": track[:, 0:3].sum(-1),
             "tracking_attitude": track[:, 3:6].sum(-1),
-            "tracking_position": track[:, 6:9].sum(-1),
+            "tracking_position": track[:, 6:9].sum(-1) - rc.k_path * err[:, 7:10].norm(dim=-1),
             "tracking_airspeed": rc.k1_airspeed * torch.exp(-rc.k2_airspeed * err[:, 3].abs()),
             "margin": rc.k3 * torch.log(m + rc.margin_eps).sum(-1),
             "rate": -rc.k4 * (((cmd - state["cmd_prev"]) / self.cmd_half) ** 2).sum(-1),

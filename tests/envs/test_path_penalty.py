@@ -1,0 +1,40 @@
+"""The linear path-error penalty of the reward (``env.reward.k_path``)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from cz150_marl.envs import EnvConfig, GameCore
+from cz150_marl.envs.config import RewardConfig
+
+N = 5
+
+
+@pytest.mark.parametrize("k", [-0.1, float("inf"), float("nan")])
+def test_bad_weight_raises(k) -> None:
+    with pytest.raises(ValueError, match="k_path"):
+        RewardConfig(k_path=k)
+
+
+def test_penalty_is_linear_in_the_true_path_error() -> None:
+    """With k_path the tracking_position term (and so the reward) is lower by k_path times the
+    true position error at k+1; the dynamics and the other terms do not change."""
+    base = EnvConfig(uncertainty="adversarial", dtype="float64")
+    on = GameCore(base.replace(reward=RewardConfig(k_path=0.03)))
+    off = GameCore(base)
+    state, _ = off.fresh(torch.arange(N), torch.zeros(N, dtype=torch.long))
+    state["x"] = state["x"].clone()
+    state["x"][:, 0:3] += torch.linspace(-8.0, 8.0, 3 * N, dtype=torch.float64).reshape(N, 3)
+    gen = torch.Generator().manual_seed(2)
+    a = 0.2 * (2 * torch.rand(N, 4, generator=gen, dtype=torch.float64) - 1)
+    adv = 2 * torch.rand(N, 6, generator=gen, dtype=torch.float64) - 1
+    new_on, out_on = on.step(state, a, adv)
+    new_off, out_off = off.step(state, a, adv)
+    torch.testing.assert_close(new_on["x"], new_off["x"])
+    assert out_on["path_error"].min() > 1.0
+    torch.testing.assert_close(out_on["reward"], out_off["reward"] - 0.03 * out_on["path_error"])
+    torch.testing.assert_close(out_on["reward_tracking_position"],
+                               out_off["reward_tracking_position"] - 0.03 * out_on["path_error"])
+    for term in ("tracking_rates", "tracking_attitude", "margin", "rate"):
+        torch.testing.assert_close(out_on[f"reward_{term}"], out_off[f"reward_{term}"])
