@@ -280,6 +280,9 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
     cfg = load_run_config(run_dir)
     if "aircraft" not in cfg.trained_groups:
         raise ExportError(f"{run_dir}: train.mode={cfg.train.mode} trains no aircraft policy")
+    if cfg.env.oracle_delta_c:
+        raise ExportError(f"{run_dir}: the policy observes the true Delta_C "
+                          f"(env.oracle_delta_c, a diagnostic); no aircraft can measure it")
     path = resolve_checkpoint(run_dir, checkpoint, "aircraft")
     blob = load_file(path)  # ValueError naming the file if missing / corrupt
     od = len(cfg.env.aircraft_obs_names)

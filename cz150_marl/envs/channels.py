@@ -13,7 +13,7 @@ from cz150_marl.physics.state import DELTA_C_NAMES
 __all__ = ["TRACKING_NAMES", "TRACKING_SCALE", "WIDE_TRACKING_SCALE", "TRACKING_UNITS",
            "AIRCRAFT_OBS_NAMES", "PRIVILEGED_NAMES", "PRIVILEGED_SCALE",
            "GROUND_VELOCITY_NAMES", "GROUND_VELOCITY_SCALE", "AIR_DATA_NAMES", "AIR_DATA_SCALE",
-           "PREVIEW_NAMES", "PREVIEW_SCALE", "OBSERVATIONS",
+           "PREVIEW_NAMES", "PREVIEW_SCALE", "ORACLE_NAMES", "OBSERVATIONS",
            "aircraft_obs_names", "ADVERSARY_OBS_NAMES", "REWARD_TERMS", "KAPPA_SCALE",
            "GAMMA_SCALE"]
 
@@ -69,19 +69,24 @@ PREVIEW_NAMES = ("next_kappa", "next_gamma", "to_next")
 #: Default scale of ``to_next`` [m] (``env.preview_scale``, about 4.8 s at 21 m/s); kappa and
 #: gamma use KAPPA_SCALE and GAMMA_SCALE.
 PREVIEW_SCALE = 100.0
+#: The oracle channels (``env.oracle_delta_c``, a diagnostic): the true Delta_C over its
+#: amplitude box, what the adversary controls. No aircraft measures it: a policy that reads it
+#: bounds what knowing Delta_C is worth, and the ONNX export refuses it.
+ORACLE_NAMES = tuple(f"oracle_{n}" for n in DELTA_C_NAMES)
 #: Aircraft observation layouts: the paper's 27 channels, or those plus the ground velocity.
 OBSERVATIONS = ("paper", "ground_velocity")
 
 
 def aircraft_obs_names(observation: str = "paper",
                        integral_channels: tuple[str, ...] = (),
-                       air_data: bool = False, path_preview: bool = False
-                      ) -> tuple[str, ...]:
+                       air_data: bool = False, path_preview: bool = False,
+                      oracle_delta_c: bool = False) -> tuple[str, ...]:
     """Channel names of the aircraft observation for an ``env.observation`` layout, followed
     by ``int_<name>`` for each of ``env.integral_channels`` (the filtered tracking errors),
-    with ``env.air_data`` the measured ``alpha`` and ``beta``, and with ``env.path_preview``
-    the next segment's :data:`PREVIEW_NAMES` (these two blocks last, in that order, so a
-    policy trained without them widens with zero weights: docs/training.md, "Warm starts").
+    with ``env.air_data`` the measured ``alpha`` and ``beta``, with ``env.path_preview``
+    the next segment's :data:`PREVIEW_NAMES` and with ``env.oracle_delta_c`` the
+    :data:`ORACLE_NAMES` (these three blocks last, in that order, so a policy trained without
+    them widens with zero weights: docs/training.md, "Warm starts").
     """
     if observation == "paper":
         names = AIRCRAFT_OBS_NAMES
@@ -91,7 +96,7 @@ def aircraft_obs_names(observation: str = "paper",
         raise ValueError(f"env.observation must be one of {OBSERVATIONS}, got {observation!r}")
     names = names + tuple(f"int_{n}" for n in integral_channels)
     return (names + (AIR_DATA_NAMES if air_data else ())
-            + (PREVIEW_NAMES if path_preview else ()))
+            + (PREVIEW_NAMES if path_preview else ()) + (ORACLE_NAMES if oracle_delta_c else ()))
 
 
 ADVERSARY_OBS_NAMES = tuple(f"err_{n}" for n in TRACKING_NAMES) + DELTA_C_NAMES

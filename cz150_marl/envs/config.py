@@ -150,6 +150,10 @@ class EnvConfig:
             its start divided by ``preview_scale`` [m], channels ``next_kappa``,
             ``next_gamma``, ``to_next`` after all others, squashed as the errors are
             (docs/modelling.md, "Observations"; docs/learning.md, section 5).
+        oracle_delta_c: a diagnostic, not a sensor: the aircraft also observes the true
+            Delta_C over its amplitude box (channels ``oracle_<name>``, last), which no aircraft
+            can measure; a policy trained with it bounds what knowing Delta_C is worth under
+            the adversary (docs/learning.md, section 5). The ONNX export refuses such a run.
         integral_channels: tracking-error channels (names of ``TRACKING_NAMES``, e.g.
             ``("V_r", "cross", "down")``) whose on-board low-pass filtered value the aircraft
             also observes (channels ``int_<name>`` after the layout's; default none, as the
@@ -212,6 +216,7 @@ class EnvConfig:
     protect_airspeed_gain: float = 30.0
     path_preview: bool = False
     preview_scale: float = PREVIEW_SCALE
+    oracle_delta_c: bool = False
     path_integrator: bool = False
     path_integral_gain: float = 0.05
     path_integral_limit: float = 10.0
@@ -278,6 +283,9 @@ class EnvConfig:
                              f"got {self.path_preview!r}")
         if not (self.preview_scale > 0 and math.isfinite(self.preview_scale)):
             raise ValueError(f"env.preview_scale must be positive, got {self.preview_scale!r}")
+        if not isinstance(self.oracle_delta_c, bool):
+            raise ValueError(f"env.oracle_delta_c must be true or false, "
+                             f"got {self.oracle_delta_c!r}")
         if not isinstance(self.path_integrator, bool):
             raise ValueError(f"env.path_integrator must be true or false, "
                              f"got {self.path_integrator!r}")
@@ -347,7 +355,7 @@ class EnvConfig:
         errors and air data: :func:`cz150_marl.envs.channels.aircraft_obs_names`).
         """
         return aircraft_obs_names(self.observation, self.integral_channels, self.air_data,
-                                  self.path_preview)
+                                  self.path_preview, self.oracle_delta_c)
 
     def replace(self, **changes: Any) -> EnvConfig:
         return dataclasses.replace(self, **changes)
@@ -380,7 +388,7 @@ OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
                       "air_data", "air_data_scale", "integral_channels", "integral_tau",
                       "integral_mode", "integral_scale", "obs_squash", "path_integrator",
                       "path_integral_gain", "path_integral_limit", "path_preview",
-                      "preview_scale")
+                      "preview_scale", "oracle_delta_c")
 #: The path-error integrator's settings (a part of the observation's on-board processing).
 INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_limit")
 #: The aircraft policy's whole interface: its observation and the action-to-command map

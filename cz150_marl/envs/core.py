@@ -55,6 +55,7 @@ from cz150_marl.envs.channels import (
     GROUND_VELOCITY_SCALE,
     KAPPA_SCALE,
     OBSERVATIONS,
+    ORACLE_NAMES,
     PREVIEW_NAMES,
     PRIVILEGED_NAMES,
     PRIVILEGED_SCALE,
@@ -176,6 +177,7 @@ class GameCore:
         self.preview_dim = len(PREVIEW_NAMES) if cfg.path_preview else 0  # the last channels
         self.preview_scale = torch.tensor((KAPPA_SCALE, GAMMA_SCALE, cfg.preview_scale),
                                           dtype=dt, device=self.device)
+        self.oracle_dim = len(ORACLE_NAMES) if cfg.oracle_delta_c else 0  # diagnostic, last
         self.track_scale = torch.tensor(cfg.tracking_scale, dtype=dt, device=self.device)
         rc = cfg.reward
         self.k1 = torch.tensor([rc.k1_rates] * 3 + [rc.k1_attitude] * 3 + [rc.k1_position] * 3,
@@ -526,6 +528,8 @@ class GameCore:
             pv = self.bank.preview(state["pattern"], state["s"])
             parts.append(self.squash(pv / self.preview_scale))
             extra["preview"] = pv
+        if self.oracle_dim:
+            parts.append(self.process.normalise(state["delta_c"]))
         obs_air = torch.cat(parts, dim=-1)
         obs_adv = torch.cat((e, self.process.normalise(state["delta_c"])), dim=-1)
         true_pos_err = state["x"][:, S.POS] - ref.position
@@ -560,6 +564,8 @@ class GameCore:
             parts.append(obs["air_data"])
         if self.path_preview:
             parts.append(obs["preview"])
+        if self.oracle_dim:  # already in its normalised units (no physical form to export)
+            parts.append(obs["aircraft"][:, -self.oracle_dim:])
         return torch.cat(parts, dim=-1)
 
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:

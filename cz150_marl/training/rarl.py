@@ -493,8 +493,9 @@ class Trainer:
     def _widened(self, g: str, net: str, state: dict[str, torch.Tensor]
                  ) -> dict[str, torch.Tensor]:
         """A source network fitted to inputs this run has and the source lacks, all trailing:
-        the air data and the path preview (``env.air_data``, ``env.path_preview``, the
-        aircraft's last observation channels: a source without the preview, or without both)
+        the air data, the path preview and the oracle channels (``env.air_data``,
+        ``env.path_preview``, ``env.oracle_delta_c``, the aircraft's last observation
+        channels, in that order: a source without the last one, two or three of them)
         and, for a privileged critic (``ppo.critic_observation=privileged``), the hidden
         variables after the observation. The first layer's weights on the new inputs start at
         zero, so the warm-started network computes what the source did and learns to use them.
@@ -503,9 +504,10 @@ class Trainer:
         """
         core = self.env.core
         od = core.obs_dim[g]
-        air, prev = (core.air_data_dim, core.preview_dim) if g == "aircraft" else (0, 0)
+        air, prev, orc = ((core.air_data_dim, core.preview_dim, core.oracle_dim)
+                          if g == "aircraft" else (0, 0, 0))
         want_in = od + (core.privileged_dim if net == "critic" and self.privileged else 0)
-        source_in = {od - prev, od - prev - air}
+        source_in = {od - orc, od - orc - prev, od - orc - prev - air}
         if net == "critic":
             source_in.add(od)
         own = (self.actor if net == "actor" else self.critic)[g].state_dict()

@@ -56,3 +56,18 @@ def test_a_policy_widens_into_the_path_preview(tmp_path) -> None:
         torch.testing.assert_close(plain.critic["aircraft"].module(obs),
                                    warm.critic["aircraft"].module(torch.cat((obs, extra), -1)),
                                    atol=1e-6, rtol=0)
+
+
+def test_a_policy_widens_into_the_oracle_channels(tmp_path) -> None:
+    """``env.oracle_delta_c`` (a diagnostic) widens the same way: six zero columns, last."""
+    source = tmp_path / "source"
+    Trainer(tiny_config(seed=3), source).run()
+    plain = Trainer(tiny_config(seed=3), tmp_path / "probe")
+    plain.load_checkpoint(source / "checkpoints" / "last.pt")
+    od = plain.env.core.obs_dim["aircraft"]
+    warm = Trainer(tiny_config(seed=4, env={"oracle_delta_c": True}), tmp_path / "warm")
+    assert warm.env.core.obs_dim["aircraft"] == od + 6
+    assert warm.init_weights(str(source)) == ["aircraft"]
+    obs, extra = torch.rand(5, 1, od) * 2 - 1, torch.rand(5, 1, 6) * 2 - 1
+    torch.testing.assert_close(plain.actor["aircraft"].module[0].module(obs),
+                               warm.actor["aircraft"].module[0].module(torch.cat((obs, extra), -1)))
