@@ -129,7 +129,9 @@ class Cz150ParallelEnv(ParallelEnv):
     ``path_preview=True`` (off by default) appends three last channels, after the air data:
     the flight plan's next segment, ``next_kappa`` [1/m] (scale 0.02), ``next_gamma`` [rad]
     (scale 0.21) and ``to_next``, the arc length to its start [m] (scale ``preview_scale``,
-    100 m), offset 0, squashed as the error channels are.
+    100 m), offset 0, squashed as the error channels are. ``oracle_delta_c=True`` (a
+    diagnostic, off by default) appends the true Delta_C over its amplitude box (six
+    channels ``oracle_<name>``, last), which no aircraft measures (the export refuses it).
 
     =====  =============  ==============================================  =====  =========  ======
     index  name           meaning                                         unit   offset     scale
