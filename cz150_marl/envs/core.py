@@ -730,11 +730,14 @@ class GameCore:
         terms = {
             "tracking_rates": track[:, 0:3].sum(-1),
             "tracking_attitude": track[:, 3:6].sum(-1),
-            "tracking_position": track[:, 6:9].sum(-1) - rc.k_path * err[:, 7:10].norm(dim=-1),
+            "tracking_position": track[:, 6:9].sum(-1),
             "tracking_airspeed": rc.k1_airspeed * torch.exp(-rc.k2_airspeed * err[:, 3].abs()),
             "margin": rc.k3 * torch.log(m + rc.margin_eps).sum(-1),
             "rate": -rc.k4 * (((cmd - state["cmd_prev"]) / self.cmd_half) ** 2).sum(-1),
         }
+        if rc.k_path:  # env.reward.k_path: the linear path-error penalty (off: nothing computed)
+            terms["tracking_position"] = (terms["tracking_position"]
+                                          - rc.k_path * err[:, 7:10].norm(dim=-1))
         terms = {k: torch.nan_to_num(v, 0.0, 0.0, 0.0) for k, v in terms.items()}
         # ---- termination and truncation (docs/modelling.md, "Reset and termination")
         obs = self.observe(new)
