@@ -27,7 +27,6 @@ import csv
 import json
 import subprocess
 import sys
-from collections import defaultdict
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,20 +45,14 @@ def scaled_box(scale: float) -> tuple[list[float], list[float]]:
     return [scale * v for v in b.delta_min], [scale * v for v in b.delta_max]
 
 
-def per_controller(trials_csv: Path) -> dict[str, dict[str, float]]:
-    """Mean MPE, MaxPE and failure rate per controller and condition of a ``trials.csv``."""
-    acc: dict[tuple[str, str], list[tuple[float, float, float]]] = defaultdict(list)
-    with open(trials_csv, newline="") as f:
-        for row in csv.DictReader(f):
-            acc[(row["controller"], row["condition"])].append(
-                (float(row["mpe"]), float(row["maxpe"]), float(row["failed"])))
-    out = {}
-    for (controller, condition), rows in acc.items():
-        n = len(rows)
-        out[f"{controller} / {condition}"] = {
-            "mpe": sum(r[0] for r in rows) / n, "maxpe": sum(r[1] for r in rows) / n,
-            "failure_rate": sum(r[2] for r in rows) / n, "trials": n}
-    return out
+def per_controller(per_policy_csv: Path) -> dict[str, dict[str, float]]:
+    """MPE, MaxPE and failure rate per controller and condition, from evaluate.py's
+    ``tables/per_policy.csv``."""
+    with open(per_policy_csv, newline="") as f:
+        return {f"{r['controller']} / {r['condition']}": {
+                    "mpe": float(r["mpe"]), "maxpe": float(r["maxpe"]),
+                    "failure_rate": float(r["failure_rate"]), "trials": int(r["trials"])}
+                for r in csv.DictReader(f)}
 
 
 def crossing(scales: list[float], ratios: list[float], target: float) -> float | None:
@@ -87,7 +80,7 @@ def evaluate(out: Path, runs: list[str], checkpoint: str, condition: str, trials
                 f"aircraft.uncertainty.delta_max=[{','.join(f'{v:.6g}' for v in box[1])}]"]
     print("+", " ".join(cmd), flush=True)
     subprocess.run(cmd, check=True, cwd=REPO)
-    return per_controller(out / "trials.csv")
+    return per_controller(out / "tables" / "per_policy.csv")
 
 
 def main() -> None:
