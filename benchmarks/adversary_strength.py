@@ -1,7 +1,7 @@
 """How strong is the evaluation adversary? Controllers under it with the Delta_C box scaled.
 
 The paper's adversarial condition costs its UIC 20 % of MPE (4.98 -> 5.96 m); ours, with the
-same amplitude and rate bounds, costs the shipped UIC 93 % and a third of its trials
+same amplitude and rate bounds, costs the shipped UIC 88 % and a third of its trials
 (docs/learning.md, section 5, "How strong the evaluation adversary is"). This script measures
 that dose-response: for each amplitude scale s it flies the given runs and the UIC under the
 evaluation adversary with the Delta_C amplitude box scaled by s (``aircraft.uncertainty.
@@ -41,8 +41,8 @@ def scaled_box(scale: float) -> tuple[list[float], list[float]]:
 
     if not scale > 0:
         raise ValueError(f"--scales must be positive, got {scale!r}")
-    b = UncertaintyBounds()
-    return [scale * v for v in b.delta_min], [scale * v for v in b.delta_max]
+    b = UncertaintyBounds().scaled(scale)
+    return list(b.delta_min), list(b.delta_max)
 
 
 def per_controller(per_policy_csv: Path) -> dict[str, dict[str, float]]:

@@ -166,6 +166,13 @@ class UncertaintyBounds:
             if not self.rate_min[i] <= 0.0 <= self.rate_max[i]:
                 raise ValueError("uncertainty.rate_min <= 0 <= uncertainty.rate_max must hold")
 
+    def scaled(self, k: float) -> UncertaintyBounds:
+        """The same bounds with the amplitude box multiplied by ``k`` (> 0); rates unchanged."""
+        if not (math.isfinite(k) and k > 0):
+            raise ValueError(f"the amplitude scale must be positive and finite, got {k!r}")
+        return dataclasses.replace(self, delta_min=tuple(k * v for v in self.delta_min),
+                                   delta_max=tuple(k * v for v in self.delta_max))
+
 
 @dataclass(frozen=True)
 class AircraftParams:

@@ -245,3 +245,15 @@ def test_params_are_frozen_and_replace_copies():
         p.mass = 1.0  # type: ignore[misc]
     q = p.replace(j0=0.0)
     assert q.j0 == 0.0 and p.j0 == 2.0 and q.aero == p.aero
+
+
+def test_uncertainty_bounds_scaled_multiplies_the_amplitude_box_only():
+    b = UncertaintyBounds()
+    s = b.scaled(1.5)
+    assert s.delta_min == pytest.approx([1.5 * v for v in b.delta_min])
+    assert s.delta_max == pytest.approx([1.5 * v for v in b.delta_max])
+    assert (s.rate_min, s.rate_max, s.rate_per, s.initial) == (
+        b.rate_min, b.rate_max, b.rate_per, b.initial)
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="amplitude scale"):
+            b.scaled(bad)
