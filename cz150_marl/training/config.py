@@ -153,6 +153,15 @@ class TrainConfig:
             trials of the learning curve and every evaluation fly ``env.disturbances``, so a
             scale above 1 trains for a margin beyond the weather the policy is judged in
             (docs/learning.md, section 4, "four candidates").
+        uncertainty_scale: multiplies the Delta_C amplitude box (``aircraft.uncertainty.
+            delta_min`` / ``delta_max``) of the training envs only, for the adversary and the
+            stochastic process alike (1.0: they fly ``aircraft.uncertainty``; the rate bounds
+            stay). The validation trials and every evaluation fly the unscaled box, so a scale
+            above 1 trains against larger perturbations than the policy is judged under
+            (docs/learning.md, section 5, "A larger Delta_C box in training").
+        uncertainty_scale_from: the iteration from which the training envs fly the scaled
+            box (0: from the start); before it they fly ``aircraft.uncertainty``. The envs are
+            rebuilt once, at that iteration's start (episodes in flight are dropped).
         num_threads: torch intra-op threads (``torch.set_num_threads``); 0 keeps torch's
             default. 1 is fastest for the paper's small batches (8 envs, minibatch 64) and for
             parallel sweeps: several threads on tiny tensors spin and oversubscribe the cores
@@ -191,6 +200,8 @@ class TrainConfig:
     eval_trials: int = 20
     select_best: bool = False
     disturbance_scale: float = 1.0
+    uncertainty_scale: float = 1.0
+    uncertainty_scale_from: int = 0
     population: int = 1
     population_workers: int = 0
     population_policy: str = "best"
@@ -267,6 +278,16 @@ class RunConfig:
                 and math.isfinite(t.disturbance_scale)):
             raise ValueError(f"train.disturbance_scale must be a positive number, "
                              f"got {t.disturbance_scale!r}")
+        if not (isinstance(t.uncertainty_scale, (int, float))
+                and not isinstance(t.uncertainty_scale, bool)
+                and 0.0 < t.uncertainty_scale and math.isfinite(t.uncertainty_scale)):
+            raise ValueError(f"train.uncertainty_scale must be a positive number, "
+                             f"got {t.uncertainty_scale!r}")
+        if not (isinstance(t.uncertainty_scale_from, int)
+                and not isinstance(t.uncertainty_scale_from, bool)
+                and t.uncertainty_scale_from >= 0):
+            raise ValueError(f"train.uncertainty_scale_from must be an integer >= 0, "
+                             f"got {t.uncertainty_scale_from!r}")
         if t.eval_every > 0 and t.eval_trials < 1:
             raise ValueError("train.eval_trials must be >= 1 when train.eval_every > 0")
         if not isinstance(t.num_threads, int) or t.num_threads < 0:
@@ -322,6 +343,23 @@ class RunConfig:
         lo, hi = d.wind_speed
         return self.env.replace(disturbances=dataclasses.replace(
             d, wind_speed=(lo * k, hi * k), w20=d.w20 * k))
+
+    @property
+    def train_aircraft(self) -> AircraftParams:
+        """The training envs' aircraft: ``aircraft`` with its Delta_C amplitude box multiplied
+        by ``train.uncertainty_scale`` (the rate bounds unchanged), from iteration
+        ``train.uncertainty_scale_from`` on (:meth:`train_aircraft_at`).
+        """
+        return self.train_aircraft_at(self.train.n_iter)
+
+    def train_aircraft_at(self, iteration: int) -> AircraftParams:
+        """The training envs' aircraft during iteration ``iteration`` (0-based): the scaled
+        box from ``train.uncertainty_scale_from`` on, ``aircraft`` before it.
+        """
+        k = self.train.uncertainty_scale
+        if k == 1.0 or iteration < self.train.uncertainty_scale_from:
+            return self.aircraft
+        return self.aircraft.replace(uncertainty=self.aircraft.uncertainty.scaled(k))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

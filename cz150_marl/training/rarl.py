@@ -176,7 +176,8 @@ class Trainer:
     # ----------------------------------------------------------------- set-up
     def _make_env(self, seed: int) -> Cz150TorchRLEnv:
         cfg = self.cfg
-        return Cz150TorchRLEnv(cfg.train.n_envs, cfg.train_env, cfg.aircraft, self.device,
+        return Cz150TorchRLEnv(cfg.train.n_envs, cfg.train_env,
+                               cfg.train_aircraft_at(self.iteration), self.device,
                                opponents=self.opponents, compile_core=cfg.train.compile_env,
                                seed=seed, info_keys=("path_error",),
                                critic_observation=self.privileged)
@@ -224,6 +225,21 @@ class Trainer:
         if len(policies) == 1:
             return policies[0]
         return BlockPolicy(policies, self.cfg.train.n_envs, self._adversary_envs())
+
+    def _sync_env_box(self) -> bool:
+        """Rebuild the training envs when this iteration's Delta_C box
+        (``train.uncertainty_scale`` from ``train.uncertainty_scale_from``) is not theirs;
+        True when it did (the collector must then be restarted).
+        """
+        if self.cfg.train_aircraft_at(self.iteration) == self.env.core.params:
+            return False
+        if self._collector is not None:
+            self._collector.shutdown()
+            self._collector = None
+        self.env = self._make_env(_env_seed(self.cfg.seed, self.iteration))
+        log.info("iteration %d: training envs rebuilt with the Delta_C box scaled by %g",
+                 self.iteration, self.cfg.train.uncertainty_scale)
+        return True
 
     def _start_collector(self) -> None:
         """(Re)build the collector; the env is re-seeded from the current iteration."""
@@ -573,10 +589,13 @@ class Trainer:
                 plain_every = max(1, n_iter // 20)
         row: dict[str, Any] = {}
         t_run = time.perf_counter()
+        self._sync_env_box()
         self._start_collector()
         pending = self._pending
         try:
             while self.iteration < n_iter:
+                if self.phase == 0 and self._sync_env_box():
+                    self._start_collector()
                 g = self.groups[self.phase]
                 self._set_adversary_mask(g)
                 t0 = time.perf_counter()

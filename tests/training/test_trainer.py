@@ -227,6 +227,7 @@ def test_select_best_delivers_the_best_scoring_iterate(tmp_path) -> None:
         dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, eval_every=0))
 
 
+@pytest.mark.slow  # builds a trainer (over ~2 s)
 def test_disturbance_scale_hardens_the_training_envs_only(tmp_path) -> None:
     """train.disturbance_scale multiplies the training envs' wind range and w20; the
     validation trials keep env.disturbances."""
@@ -245,6 +246,72 @@ def test_disturbance_scale_hardens_the_training_envs_only(tmp_path) -> None:
     assert tr._eval_core.cfg.disturbances == d
     plain = tiny_config()
     assert plain.train_env is plain.env  # scale 1: the env itself
+    for bad in (0.0, -1.0, float("nan"), float("inf"), True):
+        with pytest.raises(ValueError, match="train.uncertainty_scale"):
+            RunConfig(train=TrainConfig(uncertainty_scale=bad))
+    assert plain.train_aircraft is plain.aircraft
+
+
+@pytest.mark.slow  # builds a trainer (over ~2 s)
+def test_uncertainty_scale_widens_the_training_box_only(tmp_path) -> None:
+    """train.uncertainty_scale multiplies the training envs' Delta_C amplitude box (rates
+    unchanged): their initial Delta_C fill the wider box; the validation trials keep the
+    aircraft's box."""
+    import dataclasses
+
+    import torch
+
+    cfg = tiny_config(mode="stochastic")
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, uncertainty_scale=1.5,
+                                                             eval_trials=2))
+    u = cfg.aircraft.uncertainty
+    tr = Trainer(cfg, tmp_path)
+    core = tr.env.core
+    assert core.params.uncertainty.delta_max == pytest.approx([1.5 * v for v in u.delta_max])
+    assert core.params.uncertainty.delta_min == pytest.approx([1.5 * v for v in u.delta_min])
+    assert core.params.uncertainty.rate_max == u.rate_max
+    seeds = torch.arange(512)
+    dc = core.initial_state(seeds, torch.zeros_like(seeds))["delta_c"].double()
+    hi = torch.tensor(u.delta_max, dtype=torch.float64)
+    assert bool((dc.abs() <= 1.5 * hi * (1 + 1e-6)).all())
+    assert bool((dc.abs() > hi).any(0).all())  # every channel leaves the unscaled box
+    tr.learning_curve_point()
+    assert tr._eval_core.params.uncertainty == u
+
+
+@pytest.mark.slow  # builds a trainer (over ~2 s)
+def test_uncertainty_scale_from_rebuilds_the_envs_at_that_iteration(tmp_path) -> None:
+    """train.uncertainty_scale_from=1: iteration 0 trains in the aircraft's box, from 1 on in
+    the scaled one, and a run resumed past it starts in the scaled box."""
+    import dataclasses
+
+    cfg = tiny_config(mode="stochastic")
+    cfg = dataclasses.replace(cfg, train=dataclasses.replace(
+        cfg.train, n_iter=2, uncertainty_scale=1.5, uncertainty_scale_from=1, eval_every=0))
+    u = cfg.aircraft.uncertainty
+    tr = Trainer(cfg, tmp_path)
+    assert tr.env.core.params.uncertainty == u
+    boxes = []
+    original = tr.ppo_update
+
+    def spy(g, batch):
+        boxes.append((tr.iteration, tr.env.core.params.uncertainty.delta_max))
+        return original(g, batch)
+
+    tr.ppo_update = spy
+    tr.run()
+    assert boxes[0] == (0, u.delta_max)
+    assert boxes[1][0] == 1
+    assert boxes[1][1] == pytest.approx([1.5 * v for v in u.delta_max])
+    more = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, n_iter=3))
+    resumed = Trainer(more, tmp_path)
+    resumed.run()
+    assert resumed.iteration == 3
+    assert resumed.env.core.params.uncertainty.delta_max == pytest.approx(
+        [1.5 * v for v in u.delta_max])
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="train.uncertainty_scale_from"):
+            RunConfig(train=TrainConfig(uncertainty_scale_from=bad))
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="train.disturbance_scale"):
             RunConfig(train=TrainConfig(disturbance_scale=bad))
