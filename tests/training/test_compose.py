@@ -65,6 +65,14 @@ def test_composed_groups_equal_the_stored_nodes(compose_conf):
     assert {k: data[k] for k in top["base_config"]} == top["base_config"]
 
 
+#: What experiment=quick changes (the robust presets build on it).
+QUICK_KEYS = {"train.mode", "env.uncertainty", "train.n_iter", "train.n_envs",
+              "train.eval_trials", "train.select_best", "train.population",
+              "train.population_policy", "ppo.n_steps", "ppo.minibatch_size", "ppo.lr",
+              "env.integral_channels", "env.integral_scale", "env.obs_squash",
+              "env.reward.termination_penalty"}
+
+
 @pytest.mark.parametrize(("overrides", "keys"), [
     (["ppo=paper"], {"ppo.gamma"}),
     (["train=stochastic"], {"train.mode", "env.uncertainty"}),
@@ -72,12 +80,13 @@ def test_composed_groups_equal_the_stored_nodes(compose_conf):
     (["train=rarl", "ppo=default", "env=default", "aircraft=cz150", "logging=default"], set()),
     (["experiment=paper"], {"ppo.gamma", "env.observation", "env.tracking_scale"}),
     (["experiment=fast"], {"train.n_envs", "ppo.n_steps", "ppo.minibatch_size", "ppo.lr"}),
-    (["experiment=quick"], {"train.mode", "env.uncertainty", "train.n_iter", "train.n_envs",
-                            "train.eval_trials", "train.select_best", "train.population",
-                            "train.population_policy", "ppo.n_steps", "ppo.minibatch_size",
-                            "ppo.lr",
-                            "env.integral_channels", "env.integral_scale", "env.obs_squash",
-                            "env.reward.termination_penalty"}),
+    (["experiment=quick"], QUICK_KEYS),
+    (["experiment=robust_start"], QUICK_KEYS - {"train.population"}
+     | {"env.action_half_range", "env.stochastic_dwell"}),
+    (["experiment=robust"], QUICK_KEYS - {"train.mode", "env.uncertainty", "train.select_best",
+                                          "train.population", "ppo.lr"}
+     | {"env.action_half_range", "env.stochastic_dwell", "env.dwell_time",
+        "train.adversary_share", "env.reward.k1_airspeed", "env.reward.k_path"}),
     (["experiment=smoke"], {"train.n_iter", "train.n_envs", "train.compile_env",
                             "train.compile_update", "train.compile_policy", "train.eval_trials",
                             "ppo.n_steps", "ppo.n_epochs"}),
@@ -101,6 +110,30 @@ def test_experiment_paper_values(compose_conf):
     scale = list(EnvConfig().tracking_scale)
     scale[7:10] = [50.0, 50.0, 50.0]
     assert cfg.env.tracking_scale == tuple(scale)
+
+
+@pytest.mark.parametrize(("preset", "run", "differ"), [
+    # stage 1: the shipped start of seed 4 differs only in its seed
+    ("robust_start", "robust_hr55dw_s4", {"seed"}),
+    # stage 2: the shipped best policy's run also named its start and kept the best iterate
+    ("robust", "kpath05_hold_corners_airspeed500_s4", {"seed", "train.init_from",
+                                                        "train.select_best"}),
+])
+@pytest.mark.slow
+def test_robust_presets_are_the_shipped_recipe(compose_conf, preset, run, differ):
+    """experiment=robust_start / robust compose to the configs the shipped runs were trained
+    with (results/runs), so the two commands of the README reproduce them."""
+    shipped = yaml.safe_load((CONF.parent / "results" / "runs" / run / "config.yaml").read_text())
+    cfg = run_config(compose_conf, f"experiment={preset}", "logging.progress=false")
+    assert changed(cfg, run_config_from_dict(shipped)) == differ
+
+
+def test_robust_preset_is_rarl_at_500_from_a_start(compose_conf):
+    cfg = run_config(compose_conf, "experiment=robust", "train.init_from=outputs/start")
+    assert (cfg.train.mode, cfg.train.n_iter, cfg.train.adversary_share) == ("rarl", 500, 0.5)
+    assert cfg.train.init_from == "outputs/start" and not cfg.train.select_best
+    assert (cfg.env.reward.k_path, cfg.env.stochastic_dwell, cfg.env.dwell_time) == (
+        0.05, 1.0, 60.0)
 
 
 def test_train_modes_share_the_train_base(compose_conf):
