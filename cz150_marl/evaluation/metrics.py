@@ -12,6 +12,9 @@ initial state at reset is not counted):
   command limit; ``sat_any`` share of steps with any channel saturated;
 * ``failed`` the trial terminated early (docs/modelling.md, "Reset and termination"), not at
   the time limit.
+* ``dc_<c>`` the mean of the coefficient perturbation Delta_C_k over the trial's steps, for
+  each coefficient c (X, Y, Z, L, M, N; in coefficient units): what the stochastic process or
+  the adversary held in that trial (docs/evaluation.md, "Per-trial Delta_C").
 
 Steps whose state is non-finite (a numerical departure, always a failure) are left out of the
 path-error statistics. The functional forms (:func:`trial_metrics` and friends) take whole
@@ -25,14 +28,18 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-__all__ = ["CHANNELS", "METRIC_COLUMNS", "full_episode_mpe", "mean_path_error", "max_path_error",
-           "control_effort", "saturation_share", "trial_metrics", "TrialAccumulator"]
+__all__ = ["CHANNELS", "COEFFICIENTS", "METRIC_COLUMNS", "full_episode_mpe", "mean_path_error",
+           "max_path_error", "control_effort", "saturation_share", "trial_metrics",
+           "TrialAccumulator"]
 
 #: Aircraft command channels, in delta_cmd order.
 CHANNELS = ("dE", "dA", "dR", "dT")
+#: The perturbed aerodynamic coefficients, in Delta_C order.
+COEFFICIENTS = ("X", "Y", "Z", "L", "M", "N")
 #: Per-trial metric columns, in the order of the raw results table.
 METRIC_COLUMNS = ("steps", "failed", "mpe", "maxpe", "effort", "effort_per_step",
-                  *(f"sat_{c}" for c in CHANNELS), "sat_any", "return")
+                  *(f"sat_{c}" for c in CHANNELS), "sat_any", "return",
+                  *(f"dc_{c}" for c in COEFFICIENTS))
 
 
 def full_episode_mpe(res: dict[str, np.ndarray], limit: float) -> np.ndarray:
@@ -80,7 +87,8 @@ def saturation_share(saturated: Sequence[Sequence[bool]] | np.ndarray) -> np.nda
 
 
 def trial_metrics(path_error: np.ndarray, actions: np.ndarray, saturated: np.ndarray,
-                  terminated: bool, rewards: np.ndarray | None = None) -> dict[str, float]:
+                  terminated: bool, rewards: np.ndarray | None = None,
+                  delta_c: np.ndarray | None = None) -> dict[str, float]:
     """Every metric of the module docstring for one trial, from its histories (k = 1..N).
 
     Args:
@@ -89,6 +97,8 @@ def trial_metrics(path_error: np.ndarray, actions: np.ndarray, saturated: np.nda
         saturated: (N, 4) bool.
         terminated: whether the trial ended by termination.
         rewards: optional (N,) rewards.
+        delta_c: optional (N, 6) Delta_C_k of the steps (the ``dc_<c>`` columns are NaN
+            without it).
 
     """
     n = int(np.asarray(path_error).reshape(-1).shape[0])
@@ -103,6 +113,9 @@ def trial_metrics(path_error: np.ndarray, actions: np.ndarray, saturated: np.nda
     out.update({f"sat_{c}": float(share[i]) for i, c in enumerate(CHANNELS)})
     out["sat_any"] = float(sat.any(-1).mean()) if n else float("nan")
     out["return"] = float(np.sum(rewards)) if rewards is not None else float("nan")
+    dc = (np.asarray(delta_c, dtype=np.float64).reshape(n, len(COEFFICIENTS)).mean(0)
+          if delta_c is not None and n else np.full(len(COEFFICIENTS), np.nan))
+    out.update({f"dc_{c}": float(dc[i]) for i, c in enumerate(COEFFICIENTS)})
     return out
 
 
@@ -125,18 +138,21 @@ class TrialAccumulator:
         self.sat = torch.zeros(batch, len(CHANNELS), dtype=f64, device=dev)
         self.sat_any = torch.zeros(batch, dtype=f64, device=dev)
         self.ret = torch.zeros(batch, dtype=f64, device=dev)
+        self.dc = torch.zeros(batch, len(COEFFICIENTS), dtype=f64, device=dev)
+        self.n_dc = torch.zeros(batch, dtype=torch.long, device=dev)
 
     def reset(self, mask: torch.Tensor) -> None:
         """Zero the slots where mask (B,) is true."""
-        for name in ("steps", "n_err", "err_sum", "effort", "sat_any", "ret"):
+        for name in ("steps", "n_err", "err_sum", "effort", "sat_any", "ret", "n_dc"):
             t = getattr(self, name)
             t.masked_fill_(mask, 0)
         self.err_max.masked_fill_(mask, float("-inf"))
         self.sat.masked_fill_(mask.unsqueeze(-1), 0.0)
+        self.dc.masked_fill_(mask.unsqueeze(-1), 0.0)
 
     def update(self, active: torch.Tensor, path_error: torch.Tensor, finite: torch.Tensor,
                action: torch.Tensor, saturated: torch.Tensor, reward: torch.Tensor,
-               clip: bool = True) -> None:
+               clip: bool = True, delta_c: torch.Tensor | None = None) -> None:
         """Add one step for the active slots.
 
         Args:
@@ -148,6 +164,8 @@ class TrialAccumulator:
             reward: (B,) aircraft reward.
             clip: False for a controller the env does not clip (the UIC): ``action`` is then
                 its applied command deviation in action units and is counted as it is.
+            delta_c: optional (B, 6) Delta_C of the step (the ``dc_<c>`` means); steps
+                without it do not count towards them.
 
         """
         a = active
@@ -163,6 +181,9 @@ class TrialAccumulator:
         self.sat += s * a.unsqueeze(-1)
         self.sat_any += (saturated.any(-1) & a).to(torch.float64)
         self.ret += torch.where(a, torch.nan_to_num(reward.to(torch.float64), 0.0), 0.0)
+        if delta_c is not None:
+            self.dc += torch.nan_to_num(delta_c.to(torch.float64), 0.0) * a.unsqueeze(-1)
+            self.n_dc += a.long()
 
     def result(self, slots: torch.Tensor, terminated: torch.Tensor) -> dict[str, np.ndarray]:
         """Metrics (numpy arrays) of the given slot indices; terminated: their failure flags."""
@@ -181,4 +202,7 @@ class TrialAccumulator:
         out.update({f"sat_{c}": share[:, i] for i, c in enumerate(CHANNELS)})
         out["sat_any"] = self.sat_any[slots] / steps.clamp(min=1)
         out["return"] = self.ret[slots]
+        n_dc = self.n_dc[slots].to(torch.float64).unsqueeze(-1)
+        dc = torch.where(n_dc > 0, self.dc[slots] / n_dc.clamp(min=1), float("nan"))
+        out.update({f"dc_{c}": dc[:, i] for i, c in enumerate(COEFFICIENTS)})
         return {k: (v.cpu().numpy() if isinstance(v, torch.Tensor) else v) for k, v in out.items()}

@@ -185,7 +185,7 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
             finite = torch.isfinite(new["x"]).all(-1)
             applied = core.applied_action(a, out["cmd"], obs["cmd_ref"], clip)
             acc.update(live, out["path_error"], finite, applied, out["saturated"], out["reward"],
-                       clip)
+                       clip, out["delta_c"])
             done = out["terminated"] | out["truncated"]
             if bool(done.any()):
                 fin = (done & live).nonzero().squeeze(-1)

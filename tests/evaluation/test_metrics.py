@@ -9,6 +9,7 @@ import torch
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.envs.core import GameCore
 from cz150_marl.evaluation.metrics import (
+    METRIC_COLUMNS,
     TrialAccumulator,
     control_effort,
     max_path_error,
@@ -89,19 +90,34 @@ def test_accumulator_matches_functional_metrics():
     a = g.uniform(-1.5, 1.5, (t, b, 4))
     sat = g.uniform(size=(t, b, 4)) < 0.1
     r = g.normal(size=(t, b))
+    dc = g.uniform(-0.05, 0.05, (t, b, 6))
     stop = [40, 25, 10]  # slot i is active for its first stop[i] steps
     acc = TrialAccumulator(b)
     for k in range(t):
         active = torch.tensor([k < s for s in stop])
         acc.update(active, torch.tensor(e[k]), torch.ones(b, dtype=torch.bool),
-                   torch.tensor(a[k]), torch.tensor(sat[k]), torch.tensor(r[k]))
+                   torch.tensor(a[k]), torch.tensor(sat[k]), torch.tensor(r[k]),
+                   delta_c=torch.tensor(dc[k]))
     res = acc.result(torch.arange(b), torch.tensor([False, True, True]))
+    assert set(res) == set(METRIC_COLUMNS)
     for i, s in enumerate(stop):
-        want = trial_metrics(e[:s, i], a[:s, i], sat[:s, i], i > 0, r[:s, i])
+        want = trial_metrics(e[:s, i], a[:s, i], sat[:s, i], i > 0, r[:s, i], dc[:s, i])
+        assert set(want) == set(METRIC_COLUMNS)
         for key, v in want.items():
             assert res[key][i] == pytest.approx(v, rel=1e-9, abs=1e-12), key
+        assert res["dc_N"][i] == pytest.approx(dc[:s, i, 5].mean())
     acc.reset(torch.tensor([True, False, False]))
     assert acc.steps[0] == 0 and acc.steps[1] == 25
+
+
+def test_delta_c_means_are_nan_without_the_history() -> None:
+    acc = TrialAccumulator(2)
+    acc.update(torch.ones(2, dtype=torch.bool), torch.ones(2), torch.ones(2, dtype=torch.bool),
+               torch.zeros(2, 4), torch.zeros(2, 4, dtype=torch.bool), torch.zeros(2))
+    res = acc.result(torch.arange(2), torch.zeros(2, dtype=torch.bool))
+    assert np.isnan(res["dc_X"]).all() and res["mpe"][0] == 1.0
+    m = trial_metrics(np.ones(3), np.zeros((3, 4)), np.zeros((3, 4), bool), False)
+    assert np.isnan(m["dc_L"])
 
 
 def test_mean_curve_interpolates_runs_logged_at_different_intervals() -> None:

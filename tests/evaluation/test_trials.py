@@ -78,6 +78,19 @@ def test_trial_results_do_not_depend_on_slots():
     np.testing.assert_array_equal(exogenous(core, st)["pattern"], full["pattern"])
 
 
+def test_trials_record_the_mean_delta_c_they_flew_in() -> None:
+    from cz150_marl.aircraft import UncertaintyBounds
+    from cz150_marl.evaluation.metrics import COEFFICIENTS
+
+    box = UncertaintyBounds()
+    seeds = trial_seeds(3, 900)
+    res = run_trials(make_core(EnvConfig(), "stochastic"), ZeroPolicy(), seeds, batch_size=3)
+    dc = np.stack([res[f"dc_{c}"] for c in COEFFICIENTS], axis=-1)
+    assert dc.shape == (3, 6) and np.isfinite(dc).all()
+    assert (dc >= np.array(box.delta_min)).all() and (dc <= np.array(box.delta_max)).all()
+    assert np.abs(dc).max() > 0 and len({round(v, 9) for v in dc[:, 0]}) == 3  # one per trial
+
+
 @pytest.mark.slow
 def test_cycle_patterns_and_truncation_lengths():
     from cz150_marl.evaluation.trials import trial_patterns
