@@ -30,7 +30,7 @@ from cz150_marl.aircraft import AircraftParams
 from cz150_marl.physics import body_to_ned, command_limits, specific_force, state_derivative
 from cz150_marl.physics import state as S
 
-__all__ = ["Trim", "trim", "TrimError"]
+__all__ = ["Trim", "trim", "TrimError", "HoldingMargin", "holding_margin"]
 
 RESIDUAL_TOL = 1e-9
 
@@ -191,3 +191,92 @@ def trim(
     if abs(gamma) >= math.pi / 2 or abs(kappa) * 1.0 > 1.0:
         raise TrimError(f"(kappa={kappa}, gamma={gamma}) is outside what a trim can reach")
     return _solve(float(kappa), float(gamma), float(airspeed), params)
+
+
+@dataclass(frozen=True)
+class HoldingMargin:
+    """What :func:`holding_margin` finds for each row (tensors with the rows' leading shape).
+
+    Attributes:
+        margin: the best relative command margin over the sideslip grid: the distance of the
+            command nearest its limit to that limit, over the command range (0.5 at the range's
+            middle, < 0 outside it); -inf where no sideslip gives a converged trim with
+            |alpha| <= 0.35 rad.
+        channel: index (dE, dA, dR, dT) of the command that binds at the best sideslip.
+        beta: the best sideslip [rad].
+    """
+
+    margin: torch.Tensor
+    channel: torch.Tensor
+    beta: torch.Tensor
+
+
+def holding_margin(kappa: torch.Tensor, gamma: torch.Tensor, delta_c: torch.Tensor,
+                   airspeed: float = 21.0, params: AircraftParams | None = None,
+                   betas: torch.Tensor | None = None, iterations: int = 60) -> HoldingMargin:
+    """Can the aircraft hold the steady segment (kappa, gamma) with its coefficients perturbed
+    by a constant Delta_C, and with how much command to spare?
+
+    For each row (kappa (N,), gamma (N,), delta_c (N, 6)) and each sideslip of ``betas``
+    (default 15 values in [-0.35, 0.35] rad: a crab is allowed), the seven trim equations of
+    the module docstring are solved by batched Newton (float64) for alpha, phi, theta and the
+    four commands, starting from the unperturbed trim. A steady trim is necessary, not
+    sufficient: a negative margin says no controller can hold the segment for long with that
+    Delta_C; a positive one does not make the segment easy (turbulence and manoeuvres need the
+    rest of the range). ``benchmarks/worst_case_trims.py`` applies it to the corners of the
+    Delta_C box; docs/learning.md, section 5, to the Delta_C the evaluation adversary held.
+    """
+    from torch.func import jacfwd, vmap
+
+    params = params or AircraftParams()
+    f64 = torch.float64
+    kappa, gamma = (torch.as_tensor(v, dtype=f64).reshape(-1) for v in (kappa, gamma))
+    delta_c = torch.as_tensor(delta_c, dtype=f64).reshape(-1, 6)
+    if not kappa.shape == gamma.shape == delta_c.shape[:1]:
+        raise ValueError(f"kappa {tuple(kappa.shape)}, gamma {tuple(gamma.shape)} and delta_c "
+                         f"{tuple(delta_c.shape)} must have the same number of rows")
+    betas = (torch.linspace(-0.35, 0.35, 15, dtype=f64) if betas is None
+             else torch.as_tensor(betas, dtype=f64).reshape(-1))
+    n, m = int(kappa.shape[0]), int(betas.shape[0])
+    lo, hi = (t.to(f64) for t in command_limits(params))
+    speed = float(airspeed)
+
+    def residual(z, beta, kap, gam, dc):
+        a, phi, th = z[0], z[1], z[2]
+        turn = kap * speed * torch.cos(gam)
+        zero = torch.zeros_like(a)
+        x = torch.stack([zero, zero, zero, speed * torch.cos(a) * torch.cos(beta),
+                         speed * torch.sin(beta), speed * torch.sin(a) * torch.cos(beta),
+                         phi, th, zero, -torch.sin(th) * turn,
+                         torch.sin(phi) * torch.cos(th) * turn,
+                         torch.cos(phi) * torch.cos(th) * turn, z[3], z[4], z[5], z[6]])
+        xd = state_derivative(x, x[S.ACT], params, delta_c=dc)
+        return torch.cat([xd[S.VEL], xd[S.RATES], (xd[2] + speed * torch.sin(gam)).reshape(1)])
+
+    res, jac = vmap(residual), vmap(jacfwd(residual))
+    starts = {}
+    for k, g in {(float(k), float(g)) for k, g in zip(kappa.tolist(), gamma.tolist(),
+                                                       strict=True)}:
+        t = trim(k if abs(k) > 1e-9 else 1e-9, g, airspeed=speed, params=params)
+        starts[(k, g)] = torch.tensor([t.alpha, t.phi, t.theta, *t.delta_cmd], dtype=f64)
+    z0 = torch.stack([starts[(k, g)] for k, g in zip(kappa.tolist(), gamma.tolist(),
+                                                     strict=True)])
+    rep = lambda t: t.repeat_interleave(m, dim=0)  # noqa: E731  (rows x betas)
+    z, kap, gam, dc = rep(z0).clone(), rep(kappa), rep(gamma), rep(delta_c)
+    beta = betas.repeat(n)
+    step_limit = torch.tensor([0.1] * 6 + [10.0], dtype=f64)
+    with torch.no_grad():
+        for _ in range(iterations):
+            step = torch.linalg.lstsq(jac(z, beta, kap, gam, dc),
+                                      -res(z, beta, kap, gam, dc).unsqueeze(-1)).solution
+            z = z + torch.maximum(torch.minimum(step.squeeze(-1), step_limit), -step_limit)
+        ok = ((res(z, beta, kap, gam, dc).norm(dim=-1) < 1e-7) & (z[:, 0].abs() <= 0.35)
+              & torch.isfinite(z).all(-1))
+    cmd = z[:, 3:]
+    per = torch.minimum(cmd - lo, hi - cmd) / (hi - lo)  # (N m, 4)
+    worst, chan = per.min(-1)
+    worst = torch.where(ok, worst, torch.tensor(float("-inf"), dtype=f64)).view(n, m)
+    best = worst.argmax(-1)
+    rows = torch.arange(n)
+    return HoldingMargin(margin=worst[rows, best], channel=chan.view(n, m)[rows, best],
+                         beta=betas[best])

@@ -281,3 +281,28 @@ def test_non_positive_airspeed_raises(airspeed):
 def test_non_numeric_input_raises():
     with pytest.raises(TrimError):
         trim("0.01", 0.0)  # type: ignore[arg-type]
+
+
+def test_holding_margin_nominal_and_a_corner_the_descending_turn_cannot_hold() -> None:
+    import itertools
+
+    from cz150_marl.aircraft import AircraftParams
+    from cz150_marl.trim import holding_margin
+
+    u = AircraftParams().uncertainty
+    corners = torch.tensor(list(itertools.product(*zip(u.delta_min, u.delta_max, strict=True))),
+                           dtype=torch.float64)
+    # nominal: the straight leg and a level turn hold with room to spare, the sideslip free
+    nominal = holding_margin(torch.tensor([0.0, 0.02]), torch.tensor([0.0, 0.0]),
+                             torch.zeros(2, 6))
+    assert (nominal.margin > 0.1).all() and (nominal.margin <= 0.5).all()
+    # every corner of the box in the steep descending turn: some cannot be held at all
+    # (benchmarks/worst_case_trims.py: 60 of 64), and the rudder binds at the worst one
+    n = len(corners)
+    hold = holding_margin(torch.full((n,), 0.02), torch.full((n,), -0.21), corners)
+    assert int((hold.margin >= 0).sum()) == 60
+    worst = int(hold.margin.argmin())
+    assert hold.margin[worst] < -0.3 and int(hold.channel[worst]) == 2  # dR
+    assert hold.beta.abs().max() <= 0.35 + 1e-12
+    with pytest.raises(ValueError, match="same number of rows"):
+        holding_margin(torch.zeros(2), torch.zeros(3), torch.zeros(2, 6))
