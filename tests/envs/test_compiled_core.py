@@ -8,13 +8,26 @@ import torch
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.envs.core import GameCore
 
-pytestmark = pytest.mark.slow  # compiles (about 1.5 min each, cold): pytest -m 'not slow' skips
+pytestmark = pytest.mark.slow  # compiles (about 1 min each, cold): pytest -m 'not slow' skips
+
+
+@pytest.fixture(autouse=True)
+def _scalar_kernels():
+    """Compile without inductor's SIMD kernels (``cpp.simdlen = 1``): the same graph, lowering
+    and fusion, at under half the cold compile time (the vectorised codegen is most of it: about
+    150 s -> 60 s for the step on this 2-core machine). The vectorised kernels of the same step
+    are what tests/envs/test_aot.py checks against the eager core; inductor's config is part of
+    its cache key, so these kernels never stand in for the training's."""
+    import torch._inductor.config as inductor_config
+
+    with inductor_config.patch({"cpp.simdlen": 1}):
+        yield
 
 
 def test_compiled_step_matches_eager() -> None:
     """The training graph (clipped actions). The UIC's unclipped step (``clip_action=False``)
     is a second graph of the same code with one branch constant flipped; compiling it here too
-    would double the test's ~90 s cold compile, so it is checked eagerly elsewhere."""
+    would double the test's cold compile, so it is checked eagerly elsewhere."""
     cfg = EnvConfig(uncertainty="adversarial")
     eager, compiled = GameCore(cfg), GameCore(cfg, compile=True)
     n = 3
