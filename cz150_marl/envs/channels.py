@@ -15,7 +15,7 @@ __all__ = ["TRACKING_NAMES", "TRACKING_SCALE", "WIDE_TRACKING_SCALE", "TRACKING_
            "GROUND_VELOCITY_NAMES", "GROUND_VELOCITY_SCALE", "AIR_DATA_NAMES", "AIR_DATA_SCALE",
            "PREVIEW_NAMES", "PREVIEW_SCALE", "ORACLE_NAMES", "OBSERVATIONS",
            "aircraft_obs_names", "ADVERSARY_OBS_NAMES", "REWARD_TERMS", "KAPPA_SCALE",
-           "GAMMA_SCALE"]
+           "GAMMA_SCALE", "COMMAND_CHANNELS"]
 
 #: Tracking error y_meas - y_ref (13): rates, airspeed, attitude, path-frame position, f_b.
 TRACKING_NAMES = (
@@ -29,7 +29,9 @@ TRACKING_SCALE = (1.0, 1.0, 1.0, 10.0, 0.5, 0.5, math.pi, 10.0, 10.0, 10.0, 10.0
 WIDE_TRACKING_SCALE = (1.0, 1.0, 1.0, 10.0, 0.5, 0.5, math.pi, 50.0, 50.0, 50.0, 10.0, 10.0,
                        10.0)
 TRACKING_UNITS = ("rad/s",) * 3 + ("m/s",) + ("rad",) * 3 + ("m",) * 3 + ("m/s^2",) * 3
-_CH = ("dE", "dA", "dR", "dT")
+#: The aircraft command channels, in delta_cmd order.
+COMMAND_CHANNELS = ("dE", "dA", "dR", "dT")
+_CH = COMMAND_CHANNELS
 AIRCRAFT_OBS_NAMES = (
     tuple(f"err_{n}" for n in TRACKING_NAMES)
     + tuple(f"{c}_cmd_ref" for c in _CH)

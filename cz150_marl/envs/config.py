@@ -14,6 +14,7 @@ from typing import Any
 from cz150_marl.disturbances import DisturbanceConfig
 from cz150_marl.envs.channels import (
     AIR_DATA_SCALE,
+    COMMAND_CHANNELS,
     GROUND_VELOCITY_SCALE,
     PREVIEW_SCALE,
     TRACKING_NAMES,
@@ -145,6 +146,21 @@ class EnvConfig:
             (docs/modelling.md, "Observations"; docs/learning.md, section 5). The adversary and
             the reward see the unbiased errors. path_integral_gain: [1/s].
             path_integral_limit: the bound on |b| [m] (anti-windup).
+        auto_trim: an integrating trim in the flight computer (off by default, as the paper):
+            the command sent is delta_cmd_k = clip(c_k + b_k) on the channels of
+            ``auto_trim_channels``, c_k the policy's command (its action map, after the
+            command limits) and b_k a bias that integrates the part of the command that is
+            neither trim nor bias, b_k+1 = clip(b_k + dt / auto_trim_tau * (delta_cmd_k -
+            delta_cmd_ref,k - b_k), delta_min - delta_cmd_ref,k, delta_max - delta_cmd_ref,k),
+            b_0 = 0. A steady command offset (a held Delta_C corner) moves into b, and the
+            policy's action returns towards 0, where it was trained to act; the envelope
+            protection's floors apply after it. The policy does not observe b (its previous
+            command ``cmd_prev`` is the command sent, b included). docs/modelling.md,
+            "Actions and rewards"; docs/learning.md, section 5, "An integrating trim".
+            auto_trim_tau: the bias's time constant [s]. auto_trim_channels: which of
+            dE, dA, dR, dT it acts on. auto_trim_limit: a further bound on |b| per channel,
+            as a fraction of that channel's ``action_half_range`` (anti-windup: a bias the
+            policy never met in training cannot grow past what it can counter).
         path_preview: the aircraft also observes the flight plan's next segment (off by
             default, as the paper): its kappa / 0.02 and gamma / 0.21 and the arc length to
             its start divided by ``preview_scale`` [m], channels ``next_kappa``,
@@ -219,6 +235,10 @@ class EnvConfig:
     oracle_delta_c: bool = False
     path_integrator: bool = False
     path_integral_gain: float = 0.05
+    auto_trim: bool = False
+    auto_trim_tau: float = 5.0
+    auto_trim_channels: tuple[str, ...] = ("dE", "dA", "dR", "dT")
+    auto_trim_limit: float = 1.0
     path_integral_limit: float = 10.0
     integral_channels: tuple[str, ...] = ()
     integral_tau: float = 5.0
@@ -295,6 +315,22 @@ class EnvConfig:
         if not (self.path_integral_limit > 0 and math.isfinite(self.path_integral_limit)):
             raise ValueError(f"env.path_integral_limit must be positive, "
                              f"got {self.path_integral_limit!r}")
+        if not isinstance(self.auto_trim, bool):
+            raise ValueError(f"env.auto_trim must be true or false, got {self.auto_trim!r}")
+        if not (isinstance(self.auto_trim_tau, (int, float)) and self.auto_trim_tau > 0
+                and math.isfinite(self.auto_trim_tau)):
+            raise ValueError(f"env.auto_trim_tau must be positive (seconds), "
+                             f"got {self.auto_trim_tau!r}")
+        if not (isinstance(self.auto_trim_limit, (int, float)) and self.auto_trim_limit > 0
+                and math.isfinite(self.auto_trim_limit)):
+            raise ValueError(f"env.auto_trim_limit must be positive (a fraction of the action "
+                             f"half range), got {self.auto_trim_limit!r}")
+        bad = [c for c in self.auto_trim_channels if c not in COMMAND_CHANNELS]
+        if (bad or not self.auto_trim_channels
+                or len(set(self.auto_trim_channels)) != len(self.auto_trim_channels)):
+            raise ValueError(f"env.auto_trim_channels must be distinct names of "
+                             f"{COMMAND_CHANNELS} (at least one), "
+                             f"got {list(self.auto_trim_channels)}")
         unknown = [c for c in self.integral_channels if c not in TRACKING_NAMES]
         if unknown or len(set(self.integral_channels)) != len(self.integral_channels):
             raise ValueError(f"env.integral_channels must be distinct names of {TRACKING_NAMES}, "
@@ -397,7 +433,10 @@ INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_lim
 #: The envelope protection's settings (the floors on the elevator and throttle commands).
 PROTECTION_FIELDS = ("alpha_limiter", "alpha_limit_deg", "alpha_limit_gain", "speed_protection",
                      "protect_airspeed", "protect_airspeed_gain")
-INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", *PROTECTION_FIELDS)
+#: The integrating trim's settings (a layer on the command, between the policy and the floors).
+AUTO_TRIM_FIELDS = ("auto_trim", "auto_trim_tau", "auto_trim_channels", "auto_trim_limit")
+INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", *PROTECTION_FIELDS,
+                    *AUTO_TRIM_FIELDS)
 #: EnvConfig fields that only shape training (the reset pattern distribution, the dwell
 #: process, the safety margin of the termination limits): evaluation resets them to their
 #: defaults, so every controller meets the same trial distribution and the same limits.

@@ -23,6 +23,8 @@ integ           (B, I)       only with ``env.integral_channels`` (I of them): th
                              errors those channels observe
 path_bias       (B, 2)       only with ``env.path_integrator``: the integrator's bias b on the
                              observed cross-track and down errors [m]
+trim_bias       (B, 4)       only with ``env.auto_trim``: the integrating trim's bias b on the
+                             command (0 on the channels it does not act on)
 ==============  ===========  ===================================================================
 
 Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
@@ -50,6 +52,7 @@ from cz150_marl.envs.channels import (
     ADVERSARY_OBS_NAMES,
     AIR_DATA_NAMES,
     AIRCRAFT_OBS_NAMES,
+    COMMAND_CHANNELS,
     GAMMA_SCALE,
     GROUND_VELOCITY_NAMES,
     GROUND_VELOCITY_SCALE,
@@ -200,6 +203,12 @@ class GameCore:
         self.path_integrator = bool(cfg.path_integrator)
         self._bias_index = [TRACKING_NAMES.index("cross"), TRACKING_NAMES.index("down")]
         self._bias_gain = cfg.dt * cfg.path_integral_gain
+        # the integrating trim: b += dt / tau (delta_cmd - delta_cmd_ref - b) on its channels
+        self.auto_trim = bool(cfg.auto_trim)
+        self._trim_gain = torch.tensor(
+            [cfg.dt / cfg.auto_trim_tau if c in cfg.auto_trim_channels else 0.0
+             for c in COMMAND_CHANNELS], dtype=dt, device=self.device)
+        self._trim_limit = cfg.auto_trim_limit * self.action_half
         self.aircraft_obs_names = cfg.aircraft_obs_names
         self.obs_dim = {"aircraft": len(self.aircraft_obs_names),
                         "adversary": len(ADVERSARY_OBS_NAMES)}
@@ -270,6 +279,8 @@ class GameCore:
             extra["integ"] = torch.zeros(b, len(self.integral_index), dtype=dt, device=dev)
         if self.path_integrator:
             extra["path_bias"] = torch.zeros(b, 2, dtype=dt, device=dev)
+        if self.auto_trim:
+            extra["trim_bias"] = torch.zeros(b, 4, dtype=dt, device=dev)
         return {
             "x": x,
             "turb": turb,
@@ -593,7 +604,27 @@ class GameCore:
         """
         ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
         cmd = self._limited_command(ref_cmd, action, clip_action)
-        return self._protected(state, cmd, ref_cmd) if protect else cmd
+        return self._protected(state, self._trimmed(state, cmd), ref_cmd) if protect else cmd
+
+    def _trimmed(self, state: dict[str, torch.Tensor], cmd: torch.Tensor) -> torch.Tensor:
+        """The command with the integrating trim's bias added (``env.auto_trim``), within the
+        command limits; unchanged without it.
+        """
+        if not self.auto_trim:
+            return cmd
+        return torch.minimum(torch.maximum(cmd + state["trim_bias"], self.cmd_min),
+                             self.cmd_max)
+
+    def _next_trim_bias(self, bias: torch.Tensor, cmd: torch.Tensor, ref_cmd: torch.Tensor
+                        ) -> torch.Tensor:
+        """b_k+1 = clip(b_k + dt / tau (delta_cmd_k - delta_cmd_ref,k - b_k), delta_min -
+        delta_cmd_ref,k, delta_max - delta_cmd_ref,k), and |b| <= auto_trim_limit *
+        half_range, on the trim's channels (``cmd`` the
+        command with the bias, before the envelope protection's floors).
+        """
+        b = bias + self._trim_gain * (cmd - ref_cmd - bias)
+        b = torch.minimum(torch.maximum(b, -self._trim_limit), self._trim_limit)
+        return torch.minimum(torch.maximum(b, self.cmd_min - ref_cmd), self.cmd_max - ref_cmd)
 
     def _limited_command(self, ref_cmd: torch.Tensor, action: torch.Tensor,
                          clip_action: bool) -> torch.Tensor:
@@ -693,8 +724,9 @@ class GameCore:
         dt = self.cfg.dt
         x = state["x"]
         ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
-        cmd = self._protected(state, self._limited_command(ref_cmd, aircraft_action, clip_action),
-                              ref_cmd)
+        trimmed = self._trimmed(state, self._limited_command(ref_cmd, aircraft_action,
+                                                              clip_action))
+        cmd = self._protected(state, trimmed, ref_cmd)
         queue = torch.cat((cmd.unsqueeze(1), state["cmd_queue"][:, :-1]), dim=1)
         applied = queue.gather(1, state["delay"].view(-1, 1, 1).expand(-1, 1, 4)).squeeze(1)
         mode = self.cfg.uncertainty
@@ -722,6 +754,8 @@ class GameCore:
         new = dict(state)
         new.update(x=x_next, turb=turb, delta_c=delta_c, cmd_prev=cmd, cmd_queue=queue,
                    s=s_next, t=t_next)
+        if self.auto_trim:
+            new["trim_bias"] = self._next_trim_bias(state["trim_bias"], trimmed, ref_cmd)
         # ---- reward on the true errors at k+1 and the command of step k
         err, airspeed, _ = self._errors(new, noisy=False)
         track = self.k1 * torch.exp(-self.k2 * err[:, :10][:, [0, 1, 2, 4, 5, 6, 7, 8, 9]].abs())
