@@ -91,6 +91,9 @@ class EvalConfig:
         integrator: the same choice for the path-error integrator (``env.path_integrator``,
             ``env.path_integral_gain``, ``env.path_integral_limit``): ``trained`` (default) or
             ``env``; such controllers are labelled ``+ integrator`` in the tables.
+        auto_trim: the same choice for the integrating trim (``env.auto_trim``,
+            ``env.auto_trim_tau``, ``env.auto_trim_channels``): ``trained`` (default) or
+            ``env``; such controllers are labelled ``+ trim`` in the tables.
         adversary, example: nested configs. env, aircraft: evaluation environment.
 
     """
@@ -110,6 +113,7 @@ class EvalConfig:
     figures: bool = True
     protection: str = "trained"
     integrator: str = "trained"
+    auto_trim: str = "trained"
     adversary: AdversaryConfig = field(default_factory=AdversaryConfig)
     example: ExampleConfig = field(default_factory=ExampleConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -137,6 +141,8 @@ class EvalConfig:
             raise ValueError(f"protection must be 'trained' or 'env', got {self.protection!r}")
         if self.integrator not in ("trained", "env"):
             raise ValueError(f"integrator must be 'trained' or 'env', got {self.integrator!r}")
+        if self.auto_trim not in ("trained", "env"):
+            raise ValueError(f"auto_trim must be 'trained' or 'env', got {self.auto_trim!r}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
 

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from cz150_marl.envs.config import (
+    AUTO_TRIM_FIELDS,
     INTEGRATOR_FIELDS,
     INTERFACE_FIELDS,
     PROTECTION_FIELDS,
@@ -83,7 +84,7 @@ def _env_diff(a: Any, b: Any) -> list[str]:
 def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
     """The evaluation env with the aircraft interface controller c was trained with (with
     ``protection=env`` the evaluation env's envelope protection instead of its own, with
-    ``integrator=env`` its path-error integrator).
+    ``integrator=env`` its path-error integrator, with ``auto_trim=env`` its integrating trim).
     """
     trained = c.info.get("env") if c.kind == "rl" else None
     if trained is None:
@@ -93,6 +94,8 @@ def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
         env = env.replace(**{f: getattr(cfg.env, f) for f in PROTECTION_FIELDS})
     if cfg.integrator == "env":
         env = env.replace(**{f: getattr(cfg.env, f) for f in INTEGRATOR_FIELDS})
+    if cfg.auto_trim == "env":
+        env = env.replace(**{f: getattr(cfg.env, f) for f in AUTO_TRIM_FIELDS})
     return env
 
 
@@ -146,6 +149,10 @@ def collect_controllers(cfg: EvalConfig, device: torch.device
         if cfg.integrator == "env" and any(getattr(c.info["env"], f) != getattr(cfg.env, f)
                                            for f in INTEGRATOR_FIELDS):
             tag = "+ integrator" if cfg.env.path_integrator else "without integrator"
+            c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
+        if cfg.auto_trim == "env" and any(getattr(c.info["env"], f) != getattr(cfg.env, f)
+                                          for f in AUTO_TRIM_FIELDS):
+            tag = "+ trim" if cfg.env.auto_trim else "without trim"
             c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
         diff = _env_diff(c.info["env"], cfg.env)
         if diff:

@@ -54,3 +54,21 @@ def test_integrator_from_the_env_is_flown_and_labelled(smoke_run, tmp_path) -> N
 def test_integrator_value_is_checked() -> None:
     with pytest.raises(ValueError, match="integrator must be"):
         eval_config_from_dict({"baselines": ["zero"], "integrator": "on"})
+
+
+def test_auto_trim_from_the_env_is_flown_and_labelled(smoke_run, tmp_path) -> None:
+    """``auto_trim=env``: the evaluation env's integrating trim for every trained policy (the
+    smoke run trained without it), labelled; the same trials, other commands."""
+    env = {"auto_trim": True, "auto_trim_tau": 0.5}
+    _, own = _rows(smoke_run, tmp_path / "trained", env=env)
+    record, trim = _rows(smoke_run, tmp_path / "env", env=env, auto_trim="env")
+    assert not own[0]["controller"].endswith("+ trim")
+    assert all(r["controller"].endswith("+ trim") for r in trim)
+    assert record["config"]["auto_trim"] == "env"
+    assert [r["trial_seed"] for r in own] == [r["trial_seed"] for r in trim]
+    assert [r["effort"] for r in own] != [r["effort"] for r in trim]
+
+
+def test_auto_trim_value_is_checked() -> None:
+    with pytest.raises(ValueError, match="auto_trim must be"):
+        eval_config_from_dict({"baselines": ["zero"], "auto_trim": "on"})
