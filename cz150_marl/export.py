@@ -769,6 +769,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         if cfg.env.integral_channels else None,
         "envelope_protection": _envelope_protection(cfg.env),
         "path_integrator": _path_integrator(cfg.env),
+        "auto_trim": _auto_trim(cfg.env),
         "trim_table": {
             "source": "cz150_marl.trim.trim(kappa, gamma, airspeed, aircraft) with the run's "
                       "aircraft config; delta_cmd_ref and the reference attitude/rates/f_b are "
@@ -821,6 +822,26 @@ def _path_integrator(env: Any) -> dict[str, Any] | None:
                "-limit, limit), e the measured (unbiased) cross-track and down errors [m]",
         "dt_s": env.dt, "gain_per_s": env.path_integral_gain,
         "limit_m": env.path_integral_limit,
+    }
+
+
+def _auto_trim(env: Any) -> dict[str, Any] | None:
+    """The integrating trim the flight computer adds to the graph's command (``env.auto_trim``;
+    docs/modelling.md, "Actions and rewards"), or None without it.
+    """
+    if not env.auto_trim:
+        return None
+    half = dict(zip(_CH, env.action_half_range, strict=True))
+    return {
+        "applied": "after the graph's delta_cmd and before the envelope protection, by the "
+                   "flight computer (not in the graph): delta_cmd_sent = clip(delta_cmd + b_k, "
+                   "delta_min, delta_max) on the listed channels; the bias state b_k is kept "
+                   "between steps, and the observation's previous command is delta_cmd_sent",
+        "law": "b_0 = 0 at the start of a flight; b_(k+1) = clip(b_k + dt / tau_s * "
+               "(delta_cmd_sent_k - delta_cmd_ref_k - b_k), -limit, limit), then clipped to "
+               "[delta_min - delta_cmd_ref_k, delta_max - delta_cmd_ref_k]",
+        "channels": list(env.auto_trim_channels), "dt_s": env.dt, "tau_s": env.auto_trim_tau,
+        "limit": {c: env.auto_trim_limit * half[c] for c in env.auto_trim_channels},
     }
 
 

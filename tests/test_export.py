@@ -23,12 +23,13 @@ ROOT = Path(__file__).resolve().parents[1]
 DEPLOY_REASON = "the 'deploy' extra is not installed: pip install 'cz150-marl[deploy]'"
 #: The smoke run observes what the quick recipe observes (the 30 default channels, then the
 #: filtered errors, softsign-squashed), the air data and the path preview after them, so the
-#: export is checked on the largest layout, with the envelope protection and the path
-#: integrator on (their laws go in the sidecar).
+#: export is checked on the largest layout, with the envelope protection, the path
+#: integrator and the integrating trim on (their laws go in the sidecar).
 CHANNELS = ("V_r", "cross", "down")
 RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]",
               "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
-              "env.speed_protection=true", "env.path_integrator=true", "env.path_preview=true")
+              "env.speed_protection=true", "env.path_integrator=true", "env.path_preview=true",
+              "env.auto_trim=true", "env.auto_trim_channels=[dA,dR]")
 
 
 def _need_deploy() -> None:
@@ -185,6 +186,9 @@ def test_export_parity_and_sidecar(exported, run_dir):
     integ = side["path_integrator"]
     assert integ["gain_per_s"] == 0.05 and integ["limit_m"] == 10.0 and integ["dt_s"] == 0.04
     assert "path integrator" in side["input"]["channels"][8]["description"]
+    trim = side["auto_trim"]
+    assert trim["channels"] == ["dA", "dR"] and trim["tau_s"] == 5.0
+    assert set(trim["limit"]) == {"dA", "dR"} and "b_(k+1)" in trim["law"]
     assert side["dt"] == 0.04 and len(side["trim_table"]["trims"]) == 21
     assert side["source"]["config_hash"] == E.load_run(run_dir).config_hash
     assert side["versions"]["onnxruntime"] and side["versions"]["torch"] == torch.__version__
