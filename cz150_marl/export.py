@@ -784,15 +784,15 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
 
 def _envelope_protection(env: Any) -> dict[str, Any] | None:
     """The floors the flight computer applies after ``delta_cmd`` (``env.alpha_limiter``,
-    ``env.speed_protection``; docs/modelling.md, "Actions and rewards"), or None without
-    either: the graph outputs the command before them, as the policy computed it.
+    ``env.speed_protection``, ``env.bank_limiter``; docs/modelling.md, "Actions and rewards"),
+    or None without any: the graph outputs the command before them, as the policy computed it.
     """
     if not env.protected:
         return None
     out: dict[str, Any] = {
         "applied": "after delta_cmd, by the flight computer (not in the graph), each floor "
                    "then capped at delta_max; alpha_m, V_m the measured angle of attack "
-                   "[rad] and airspeed [m/s] of the current step",
+                   "[rad] and airspeed [m/s] of the current step (the bank limiter: below)",
     }
     if env.alpha_limiter:
         out["alpha_limiter"] = {
@@ -805,6 +805,14 @@ def _envelope_protection(env: Any) -> dict[str, Any] | None:
                    "(protect_airspeed - V_m))",
             "protect_airspeed_m_s": env.protect_airspeed,
             "gain_rev_s_per_m_s": env.protect_airspeed_gain}
+    if env.bank_limiter:
+        out["bank_limiter"] = {
+            "law": "phi_m > 0: delta_A = max(delta_A, delta_A_ref - half_range_A + gain * "
+                   "(phi_m - radians(bank_limit_deg))), capped at delta_max; phi_m < 0: "
+                   "delta_A = min(delta_A, delta_A_ref + half_range_A - gain * (-phi_m - "
+                   "radians(bank_limit_deg))), floored at delta_min; phi_m the measured roll "
+                   "[rad]",
+            "bank_limit_deg": env.bank_limit_deg, "gain_rad_per_rad": env.bank_limit_gain}
     return out
 
 

@@ -29,7 +29,7 @@ CHANNELS = ("V_r", "cross", "down")
 RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]",
               "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
               "env.speed_protection=true", "env.path_integrator=true", "env.path_preview=true",
-              "env.auto_trim=true", "env.auto_trim_channels=[dA,dR]")
+              "env.auto_trim=true", "env.auto_trim_channels=[dA,dR]", "env.bank_limiter=true")
 
 
 def _need_deploy() -> None:
@@ -183,6 +183,7 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert prot["alpha_limiter"]["alpha_limit_deg"] == 12.0
     assert prot["speed_protection"]["protect_airspeed_m_s"] == 12.0
     assert "delta_E_ref - half_range_E" in prot["alpha_limiter"]["law"]
+    assert prot["bank_limiter"]["bank_limit_deg"] == 60.0
     integ = side["path_integrator"]
     assert integ["gain_per_s"] == 0.05 and integ["limit_m"] == 10.0 and integ["dt_s"] == 0.04
     assert "path integrator" in side["input"]["channels"][8]["description"]

@@ -137,6 +137,13 @@ class EnvConfig:
             [m/s], the gain in rev/s per m/s), so below protect_airspeed the throttle cannot
             be pulled back as far, and further below the protection adds thrust on its own
             (off by default, as the paper).
+        bank_limiter: a bank-angle protection of the same kind on the aileron (off by
+            default, as the paper): beyond bank_limit_deg of measured roll phi_m the aileron
+            command is held at or above delta_A,ref - half_range_A + bank_limit_gain * (phi_m
+            - radians(bank_limit_deg)) (right bank; positive aileron rolls left), and for left
+            bank at or below the mirror image, so past the limit the authority to roll further
+            shrinks and half_range_A / bank_limit_gain beyond it the protection rolls back on
+            its own (docs/modelling.md, "Actions and rewards").
         path_integrator: integral action on the path error in the flight computer (off by
             default, as the paper): the cross-track and down error channels the aircraft
             observes are the measured errors plus a bias b, b_k+1 = clip(b_k + dt *
@@ -230,6 +237,9 @@ class EnvConfig:
     speed_protection: bool = False
     protect_airspeed: float = 12.0
     protect_airspeed_gain: float = 30.0
+    bank_limiter: bool = False
+    bank_limit_deg: float = 60.0
+    bank_limit_gain: float = 2.0
     path_preview: bool = False
     preview_scale: float = PREVIEW_SCALE
     oracle_delta_c: bool = False
@@ -315,6 +325,15 @@ class EnvConfig:
         if not (self.path_integral_limit > 0 and math.isfinite(self.path_integral_limit)):
             raise ValueError(f"env.path_integral_limit must be positive, "
                              f"got {self.path_integral_limit!r}")
+        if not isinstance(self.bank_limiter, bool):
+            raise ValueError(f"env.bank_limiter must be true or false, "
+                             f"got {self.bank_limiter!r}")
+        if not (0.0 < self.bank_limit_deg < 85.0):
+            raise ValueError(f"env.bank_limit_deg must be in (0, 85) degrees, "
+                             f"got {self.bank_limit_deg!r}")
+        if not (self.bank_limit_gain > 0 and math.isfinite(self.bank_limit_gain)):
+            raise ValueError(f"env.bank_limit_gain must be positive, "
+                             f"got {self.bank_limit_gain!r}")
         if not isinstance(self.auto_trim, bool):
             raise ValueError(f"env.auto_trim must be true or false, got {self.auto_trim!r}")
         if not (isinstance(self.auto_trim_tau, (int, float)) and self.auto_trim_tau > 0
@@ -382,8 +401,10 @@ class EnvConfig:
 
     @property
     def protected(self) -> bool:
-        """Whether any envelope protection is on (``alpha_limiter`` or ``speed_protection``)."""
-        return self.alpha_limiter or self.speed_protection
+        """Whether any envelope protection is on (``alpha_limiter``, ``speed_protection`` or
+        ``bank_limiter``).
+        """
+        return self.alpha_limiter or self.speed_protection or self.bank_limiter
 
     @property
     def aircraft_obs_names(self) -> tuple[str, ...]:
@@ -430,9 +451,11 @@ INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_lim
 #: The aircraft policy's whole interface: its observation and the action-to-command map
 #: (``action_half_range``). Like the observation, the map changes no random number: a trial
 #: flies the same world under any setting of these.
-#: The envelope protection's settings (the floors on the elevator and throttle commands).
+#: The envelope protection's settings (the floors on the elevator and throttle commands, the
+#: bank limiter's bounds on the aileron).
 PROTECTION_FIELDS = ("alpha_limiter", "alpha_limit_deg", "alpha_limit_gain", "speed_protection",
-                     "protect_airspeed", "protect_airspeed_gain")
+                     "protect_airspeed", "protect_airspeed_gain", "bank_limiter",
+                     "bank_limit_deg", "bank_limit_gain")
 #: The integrating trim's settings (a layer on the command, between the policy and the floors).
 AUTO_TRIM_FIELDS = ("auto_trim", "auto_trim_tau", "auto_trim_channels", "auto_trim_limit")
 INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", *PROTECTION_FIELDS,

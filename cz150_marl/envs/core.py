@@ -164,6 +164,7 @@ class GameCore:
         self.action_half = torch.tensor(cfg.action_half_range, dtype=dt, device=self.device)
         self._alpha_limit = math.radians(cfg.alpha_limit_deg)
         self._alpha_gain = cfg.alpha_limit_gain
+        self._bank_limit = math.radians(cfg.bank_limit_deg)
         std = dcfg.sensor_std if dcfg.sensor_noise else (0.0,) * 13
         self.sensor_std = torch.tensor(std, dtype=dt, device=self.device)
         gstd = dcfg.gps_velocity_std if dcfg.sensor_noise else (0.0,) * 3
@@ -619,10 +620,16 @@ class GameCore:
                         ) -> torch.Tensor:
         """b_k+1 = clip(b_k + dt / tau (delta_cmd_k - delta_cmd_ref,k - b_k), delta_min -
         delta_cmd_ref,k, delta_max - delta_cmd_ref,k), and |b| <= auto_trim_limit *
-        half_range, on the trim's channels (``cmd`` the
+        half_range, on the trim's channels, frozen in the direction of a command limit the
+        command sits at (conditional integration; ``cmd`` the
         command with the bias, before the envelope protection's floors).
         """
-        b = bias + self._trim_gain * (cmd - ref_cmd - bias)
+        step = self._trim_gain * (cmd - ref_cmd - bias)
+        # conditional integration (anti-windup): no growth towards a command limit the
+        # command already sits at, where the deviation is the limit's, not the policy's
+        step = torch.where(((cmd >= self.cmd_max) & (step > 0))
+                           | ((cmd <= self.cmd_min) & (step < 0)), 0.0, step)
+        b = bias + step
         b = torch.minimum(torch.maximum(b, -self._trim_limit), self._trim_limit)
         return torch.minimum(torch.maximum(b, self.cmd_min - ref_cmd), self.cmd_max - ref_cmd)
 
@@ -641,7 +648,9 @@ class GameCore:
         delta_e,ref - half_range_e + alpha_limit_gain (alpha_m - radians(alpha_limit_deg));
         ``env.speed_protection`` holds the throttle at or above
         delta_T,ref - half_range_T + protect_airspeed_gain (protect_airspeed - V_m). Both
-        floors stop at the command limits; unchanged with both off.
+        floors stop at the command limits; ``env.bank_limiter`` bounds the aileron the same
+        way from the measured roll (a floor in right bank, a ceiling in left bank; the
+        attitude sensor's draw); unchanged with all off.
         """
         if not self.cfg.protected:
             return cmd
@@ -657,6 +666,15 @@ class GameCore:
             floor = (ref_cmd[:, 3] - self.action_half[3]
                      + self.cfg.protect_airspeed_gain * (self.cfg.protect_airspeed - va))
             parts[3] = torch.minimum(torch.maximum(parts[3], floor), self.cmd_max[3])
+        if self.cfg.bank_limiter:
+            noise = self._sensor_noise(state)[:, D.SENSOR_ROLL_PITCH]
+            phi = state["x"][:, S.EULER][:, 0] + noise[:, 0]
+            push = self.cfg.bank_limit_gain * (phi.abs() - self._bank_limit)
+            floor = ref_cmd[:, 1] - self.action_half[1] + push  # right bank: roll left
+            ceiling = ref_cmd[:, 1] + self.action_half[1] - push  # left bank: roll right
+            parts[1] = torch.where(
+                phi > 0, torch.minimum(torch.maximum(parts[1], floor), self.cmd_max[1]),
+                torch.maximum(torch.minimum(parts[1], ceiling), self.cmd_min[1]))
         return torch.stack(parts, dim=-1)
 
     def applied_action(self, action: torch.Tensor, cmd: torch.Tensor, cmd_ref: torch.Tensor,

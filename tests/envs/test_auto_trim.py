@@ -94,3 +94,26 @@ def test_reset_clears_the_bias() -> None:
     assert state["trim_bias"].abs().sum() > 0
     new, _ = on.fresh(seeds, ep + 1)
     assert torch.equal(new["trim_bias"], torch.zeros(N, 4, dtype=F64))
+
+
+def test_bias_does_not_wind_up_at_a_command_limit() -> None:
+    """Conditional integration: once the command sits at a limit, b stops growing towards it
+    (the deviation there is the limit's, not the policy's) and starts back at once."""
+    on = _core(auto_trim=True, auto_trim_tau=0.2, auto_trim_limit=10.0,
+               auto_trim_channels=("dE",))
+    seeds, ep = torch.arange(N), torch.zeros(N, dtype=torch.long)
+    state, _ = on.fresh(seeds, ep)
+    up = torch.zeros(N, 4, dtype=F64)
+    up[:, 0] = 1.0
+    held = None
+    for _ in range(40):
+        state, out = on.step(state, up)
+        if held is None and out["saturated"][:, 0].all():
+            held = state["trim_bias"][:, 0].clone()
+    assert held is not None
+    ref = on.bank.lookup(state["pattern"], state["s"]).delta_cmd
+    assert (state["trim_bias"][:, 0] <= held + 1e-12).all()  # no growth while at the limit
+    assert (ref[:, 0] + state["trim_bias"][:, 0] < on.cmd_max[0] + 1e-12).all()
+    b0 = state["trim_bias"][:, 0].clone()
+    state, _ = on.step(state, -up)  # the policy reverses: the bias unwinds at once
+    assert (state["trim_bias"][:, 0] < b0).all()

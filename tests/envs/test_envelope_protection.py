@@ -136,3 +136,42 @@ def test_measured_values_carry_the_sensor_noise() -> None:
                                .clamp(max=core.cmd_max[0]))
     torch.testing.assert_close(cmd[:, 3], torch.maximum(plain[:, 3], floor_t)
                                .clamp(max=core.cmd_max[3]))
+
+
+def test_bank_limiter_bounds_the_aileron_in_both_directions() -> None:
+    """``env.bank_limiter``: past bank_limit_deg of right bank the aileron is held at or above
+    delta_A,ref - h + K (phi_m - limit) (positive aileron rolls left), in left bank at or below
+    the mirror image; nothing else changes, and below the limit nothing at all."""
+    off = _core()
+    on = _core(bank_limiter=True, bank_limit_deg=40.0, bank_limit_gain=3.0)
+    n = 32
+    state = on.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
+    x = state["x"].clone()
+    x[:, 6] = torch.linspace(-math.radians(80.0), math.radians(80.0), n, dtype=F64)
+    state["x"] = x
+    ref = on.bank.lookup(state["pattern"], state["s"]).delta_cmd
+    phi = x[:, 6]
+    push = 3.0 * (phi.abs() - math.radians(40.0))
+    h = on.action_half[1]
+    gen = torch.Generator().manual_seed(4)
+    for a in (-torch.ones(n, 4, dtype=F64), torch.ones(n, 4, dtype=F64),
+              2 * torch.rand(n, 4, generator=gen, dtype=F64) - 1):
+        plain, cmd = off.command(state, a), on.command(state, a)
+        torch.testing.assert_close(cmd[:, [0, 2, 3]], plain[:, [0, 2, 3]])
+        floor = (ref[:, 1] - h + push).clamp(max=on.cmd_max[1])
+        ceiling = (ref[:, 1] + h - push).clamp(min=on.cmd_min[1])
+        right, left = phi > 0, phi < 0
+        assert (cmd[right, 1] >= floor[right] - 1e-12).all()
+        assert (cmd[left, 1] <= ceiling[left] + 1e-12).all()
+        inside = phi.abs() < math.radians(40.0)
+        torch.testing.assert_close(cmd[inside, 1], plain[inside, 1])
+    # far past the limit the protection rolls back against a full roll-in command
+    steep = phi > math.radians(40.0) + h / 3.0 + 0.05
+    assert steep.any()
+    rolled_in = on.command(state, -torch.ones(n, 4, dtype=F64))[:, 1]
+    assert (rolled_in[steep] > ref[steep, 1]).all()
+    with pytest.raises(ValueError, match="bank_limit_deg"):
+        EnvConfig(bank_limit_deg=90.0)
+    with pytest.raises(ValueError, match="bank_limiter must be"):
+        EnvConfig(bank_limiter="yes")
+    assert EnvConfig(bank_limiter=True).interface_key() != EnvConfig().interface_key()
