@@ -17,12 +17,14 @@ adversary holds one and a weaker summary when it moves.
 Usage:
     python evaluate.py ... 'conditions=[adversarial]' hydra.run.dir=OUT
     python benchmarks/corner_cost.py OUT/trials.csv [--condition adversarial] [--json]
+    python benchmarks/corner_cost.py results/evaluations/eval_corner_cost/corner_pi/trials.csv.gz
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import gzip
 import json
 from pathlib import Path
 
@@ -38,7 +40,8 @@ CHANNELS = ("dE", "dA", "dR", "dT")
 
 def read_trials(path: Path, condition: str) -> dict[str, dict[str, np.ndarray]]:
     """Per controller, the columns this script needs (numpy arrays, trial order)."""
-    with open(path, newline="") as fh:
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt", newline="") as fh:
         rows = [r for r in csv.DictReader(fh) if r["condition"] == condition]
     if not rows:
         raise SystemExit(f"{path}: no trials under the condition {condition!r}")
@@ -73,7 +76,7 @@ def trial_margin(kappa: np.ndarray, gamma: np.ndarray, dc: np.ndarray
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("trials", type=Path, help="trials.csv of an evaluate.py run")
+    ap.add_argument("trials", type=Path, help="trials.csv (or .csv.gz) of an evaluate.py run")
     ap.add_argument("--condition", default="adversarial")
     ap.add_argument("--json", action="store_true", help="also print the figures as JSON")
     args = ap.parse_args()
