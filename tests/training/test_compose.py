@@ -87,6 +87,12 @@ QUICK_KEYS = {"train.mode", "env.uncertainty", "train.n_iter", "train.n_envs",
                                           "train.population", "ppo.lr"}
      | {"env.action_half_range", "env.stochastic_dwell", "env.dwell_time",
         "train.adversary_share", "env.reward.k1_airspeed", "env.reward.k_path"}),
+    (["experiment=robust_trim"], QUICK_KEYS - {"train.mode", "env.uncertainty",
+                                               "train.select_best", "train.population",
+                                               "ppo.lr"}
+     | {"env.action_half_range", "env.stochastic_dwell", "env.dwell_time",
+        "train.adversary_share", "env.reward.k1_airspeed", "env.reward.k_path",
+        "env.auto_trim", "env.auto_trim_channels", "env.auto_trim_limit", "env.bank_limiter"}),
     (["experiment=smoke"], {"train.n_iter", "train.n_envs", "train.compile_env",
                             "train.compile_update", "train.compile_policy", "train.eval_trials",
                             "ppo.n_steps", "ppo.n_epochs"}),
@@ -118,11 +124,14 @@ def test_experiment_paper_values(compose_conf):
     # stage 2: the shipped best policy's run also named its start and kept the best iterate
     ("robust", "kpath05_hold_corners_airspeed500_s4", {"seed", "train.init_from",
                                                         "train.select_best"}),
+    # stage 3: likewise, from stage 2's iterate 500 (and it printed its progress)
+    ("robust_trim", "trimbank_da_cont_s4", {"seed", "train.init_from", "train.select_best",
+                                            "logging.progress"}),
 ])
 @pytest.mark.slow
 def test_robust_presets_are_the_shipped_recipe(compose_conf, preset, run, differ):
-    """experiment=robust_start / robust compose to the configs the shipped runs were trained
-    with (results/runs), so the two commands of the README reproduce them."""
+    """experiment=robust_start / robust / robust_trim compose to the configs the shipped runs
+    were trained with (results/runs), so the README's commands reproduce them."""
     shipped = yaml.safe_load((CONF.parent / "results" / "runs" / run / "config.yaml").read_text())
     cfg = run_config(compose_conf, f"experiment={preset}", "logging.progress=false")
     assert changed(cfg, run_config_from_dict(shipped)) == differ
