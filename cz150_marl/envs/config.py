@@ -159,7 +159,8 @@ class EnvConfig:
             command limits) and b_k a bias that integrates the part of the command that is
             neither trim nor bias, b_k+1 = clip(b_k + dt / auto_trim_tau * (delta_cmd_k -
             delta_cmd_ref,k - b_k), delta_min - delta_cmd_ref,k, delta_max - delta_cmd_ref,k),
-            b_0 = 0. A steady command offset (a held Delta_C corner) moves into b, and the
+            b_0 = 0, not growing towards a command limit the command sits at (conditional
+            integration). A steady command offset (a held Delta_C corner) moves into b, and the
             policy's action returns towards 0, where it was trained to act; the envelope
             protection's floors apply after it. The policy does not observe b (its previous
             command ``cmd_prev`` is the command sent, b included). docs/modelling.md,
