@@ -125,8 +125,8 @@ def test_experiment_paper_values(compose_conf):
     ("robust", "kpath05_hold_corners_airspeed500_s4", {"seed", "train.init_from",
                                                         "train.select_best"}),
     # stage 3: likewise, from stage 2's iterate 500 (and it printed its progress)
-    ("robust_trim", "trimbank_da_cont_s4", {"seed", "train.init_from", "train.select_best",
-                                            "logging.progress"}),
+    ("robust_trim", "trimbank_he47_s4", {"seed", "train.init_from", "train.select_best",
+                                         "logging.progress"}),
 ])
 @pytest.mark.slow
 def test_robust_presets_are_the_shipped_recipe(compose_conf, preset, run, differ):
