@@ -654,21 +654,24 @@ class GameCore:
         """
         if not self.cfg.protected:
             return cmd
-        va, alpha, _ = _air_data(relative_velocity(state["x"], state["wind"], self.gust(state)))
         parts = list(cmd.unbind(-1))
+        if self.cfg.alpha_limiter or self.cfg.speed_protection:
+            va, alpha, _ = _air_data(relative_velocity(state["x"], state["wind"],
+                                                       self.gust(state)))
+        if self.cfg.speed_protection or self.cfg.bank_limiter:
+            sensor = self._sensor_noise(state)  # one draw for both (the same as observe's)
         if self.cfg.alpha_limiter:
             alpha = alpha + self._probe_noise(state)[:, 0]
             floor = (ref_cmd[:, 0] - self.action_half[0]
                      + self._alpha_gain * (alpha - self._alpha_limit))
             parts[0] = torch.minimum(torch.maximum(parts[0], floor), self.cmd_max[0])
         if self.cfg.speed_protection:
-            va = va + self._sensor_noise(state)[:, D.SENSOR_AIRSPEED]
+            va = va + sensor[:, D.SENSOR_AIRSPEED]
             floor = (ref_cmd[:, 3] - self.action_half[3]
                      + self.cfg.protect_airspeed_gain * (self.cfg.protect_airspeed - va))
             parts[3] = torch.minimum(torch.maximum(parts[3], floor), self.cmd_max[3])
         if self.cfg.bank_limiter:
-            noise = self._sensor_noise(state)[:, D.SENSOR_ROLL_PITCH]
-            phi = state["x"][:, S.EULER][:, 0] + noise[:, 0]
+            phi = state["x"][:, S.EULER][:, 0] + sensor[:, D.SENSOR_ROLL_PITCH][:, 0]
             push = self.cfg.bank_limit_gain * (phi.abs() - self._bank_limit)
             floor = ref_cmd[:, 1] - self.action_half[1] + push  # right bank: roll left
             ceiling = ref_cmd[:, 1] + self.action_half[1] - push  # left bank: roll right
