@@ -38,37 +38,25 @@ def test_protection_value_is_checked() -> None:
         eval_config_from_dict({"baselines": ["zero"], "protection": "always"})
 
 
-def test_integrator_from_the_env_is_flown_and_labelled(smoke_run, tmp_path) -> None:
-    """``integrator=env``: the evaluation env's path-error integrator for every trained
-    policy (the smoke run trained without it), labelled; the same trials, other commands."""
-    env = {"path_integrator": True, "path_integral_gain": 2.0}
+@pytest.mark.parametrize(("option", "env", "tag"), [
+    ("integrator", {"path_integrator": True, "path_integral_gain": 2.0}, "+ integrator"),
+    ("auto_trim", {"auto_trim": True, "auto_trim_tau": 0.5}, "+ trim"),
+])
+def test_layer_from_the_env_is_flown_and_labelled(smoke_run, tmp_path, option, env,
+                                                  tag) -> None:
+    """``integrator=env`` / ``auto_trim=env``: the evaluation env's path-error integrator or
+    integrating trim for every trained policy (the smoke run trained without either),
+    labelled; the same trials, other commands."""
     _, own = _rows(smoke_run, tmp_path / "trained", env=env)
-    record, integ = _rows(smoke_run, tmp_path / "env", env=env, integrator="env")
-    assert not own[0]["controller"].endswith("+ integrator")
-    assert all(r["controller"].endswith("+ integrator") for r in integ)
-    assert record["config"]["integrator"] == "env"
-    assert [r["trial_seed"] for r in own] == [r["trial_seed"] for r in integ]
-    assert [r["effort"] for r in own] != [r["effort"] for r in integ]
+    record, rows = _rows(smoke_run, tmp_path / "env", env=env, **{option: "env"})
+    assert not own[0]["controller"].endswith(tag)
+    assert all(r["controller"].endswith(tag) for r in rows)
+    assert record["config"][option] == "env"
+    assert [r["trial_seed"] for r in own] == [r["trial_seed"] for r in rows]
+    assert [r["effort"] for r in own] != [r["effort"] for r in rows]
 
 
-def test_integrator_value_is_checked() -> None:
-    with pytest.raises(ValueError, match="integrator must be"):
-        eval_config_from_dict({"baselines": ["zero"], "integrator": "on"})
-
-
-def test_auto_trim_from_the_env_is_flown_and_labelled(smoke_run, tmp_path) -> None:
-    """``auto_trim=env``: the evaluation env's integrating trim for every trained policy (the
-    smoke run trained without it), labelled; the same trials, other commands."""
-    env = {"auto_trim": True, "auto_trim_tau": 0.5}
-    _, own = _rows(smoke_run, tmp_path / "trained", env=env)
-    record, trim = _rows(smoke_run, tmp_path / "env", env=env, auto_trim="env")
-    assert not own[0]["controller"].endswith("+ trim")
-    assert all(r["controller"].endswith("+ trim") for r in trim)
-    assert record["config"]["auto_trim"] == "env"
-    assert [r["trial_seed"] for r in own] == [r["trial_seed"] for r in trim]
-    assert [r["effort"] for r in own] != [r["effort"] for r in trim]
-
-
-def test_auto_trim_value_is_checked() -> None:
-    with pytest.raises(ValueError, match="auto_trim must be"):
-        eval_config_from_dict({"baselines": ["zero"], "auto_trim": "on"})
+@pytest.mark.parametrize("option", ["integrator", "auto_trim"])
+def test_layer_value_is_checked(option) -> None:
+    with pytest.raises(ValueError, match=f"{option} must be"):
+        eval_config_from_dict({"baselines": ["zero"], option: "on"})
