@@ -20,6 +20,7 @@ import math
 import platform
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -193,8 +194,15 @@ def _pick_example(cfg: EvalConfig, controllers: list[Controller], rows: list[dic
     return chosen
 
 
-def evaluate(cfg: EvalConfig, out_dir: str | Path) -> dict[str, Any]:
-    """Run the evaluation described by cfg into out_dir; returns the summary record."""
+def evaluate(cfg: EvalConfig, out_dir: str | Path,
+             step_hook: Callable[[str, str, GameCore], Any] | None = None) -> dict[str, Any]:
+    """Run the evaluation described by cfg into out_dir; returns the summary record.
+
+    ``step_hook(controller, condition, core)``, when given, is asked before each controller's
+    trials under each condition for a per-step recorder, passed to
+    :func:`~cz150_marl.evaluation.trials.run_trials` as its ``on_step`` (None: none for
+    these trials); ``benchmarks/maxpe_anatomy.py`` uses it.
+    """
     out = Path(out_dir)
     (out / "tables").mkdir(parents=True, exist_ok=True)
     if cfg.threads:
@@ -247,7 +255,9 @@ def evaluate(cfg: EvalConfig, out_dir: str | Path) -> dict[str, Any]:
                 res = run_trials(core, policy, seeds,
                                  adversary=cores.adversary_for(core, adv_policy),
                                  patterns=patterns, batch_size=b,
-                                 on_done=bar.update if bar is not None else None)
+                                 on_done=bar.update if bar is not None else None,
+                                 on_step=(step_hook(c.name, cond, core)
+                                          if step_hook is not None else None))
                 dt = time.perf_counter() - t1
                 timing.append({"controller": c.name, "condition": cond, "trials": n,
                                "seconds": dt, "build_and_compile_s": build_s,

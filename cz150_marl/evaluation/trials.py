@@ -128,7 +128,10 @@ def exogenous(core: GameCore, init: Mapping[str, torch.Tensor]) -> dict[str, np.
 def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch.Tensor, *,
                adversary: Callable[..., torch.Tensor] | None = None,
                patterns: torch.Tensor | None = None, batch_size: int = 500,
-               on_done: Callable[[int], None] | None = None) -> dict[str, np.ndarray]:
+               on_done: Callable[[int], None] | None = None,
+               on_step: Callable[[dict[str, torch.Tensor], dict[str, torch.Tensor],
+                                  torch.Tensor, torch.Tensor], None] | None = None,
+               ) -> dict[str, np.ndarray]:
     """Run one trial per seed with a fixed aircraft policy; per-trial metrics.
 
     Args:
@@ -139,6 +142,10 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
         patterns: optional (n,) pattern overrides.
         batch_size: number of simulation slots.
         on_done: called with the number of trials finished at each step (progress bars).
+        on_step: called after every step with the new state, the step's outputs (both
+            batched over the slots, before finished slots restart), the trial each slot
+            flies (B,) and which slots fly a trial still to be counted (B,) bool (a
+            per-step recorder: ``benchmarks/maxpe_anatomy.py``).
 
     Returns:
         dict of (n,) numpy arrays: ``trial``, ``seed``, the :func:`exogenous` columns, the
@@ -186,6 +193,8 @@ def run_trials(core: GameCore, policy: Callable[..., torch.Tensor], seeds: torch
             applied = core.applied_action(a, out["cmd"], obs["cmd_ref"], clip)
             acc.update(live, out["path_error"], finite, applied, out["saturated"], out["reward"],
                        clip, out["delta_c"])
+            if on_step is not None:
+                on_step(new, out, slot_trial.clone(), live.clone())
             done = out["terminated"] | out["truncated"]
             if bool(done.any()):
                 fin = (done & live).nonzero().squeeze(-1)

@@ -91,6 +91,27 @@ def test_trials_record_the_mean_delta_c_they_flew_in() -> None:
     assert np.abs(dc).max() > 0 and len({round(v, 9) for v in dc[:, 0]}) == 3  # one per trial
 
 
+def test_on_step_sees_every_counted_step_of_every_trial() -> None:
+    """``run_trials(on_step=...)``: the recorder's live steps per trial and their largest
+    path error are the trial's ``steps`` and ``maxpe``, with slots reused (5 trials, 2 slots).
+    """
+    core = make_core(EnvConfig(), "stochastic")
+    seeds = trial_seeds(5, 321)
+    steps, worst = np.zeros(5), np.zeros(5)
+
+    def record(new, out, slot_trial, live):
+        assert set(new) >= {"x", "s", "pattern"} and out["path_error"].shape == live.shape
+        trial = slot_trial[live].numpy()
+        steps[trial] += 1
+        worst[trial] = np.maximum(worst[trial], out["path_error"][live].double().numpy())
+
+    pol = ConstantPolicy([0.0, 0.8, 0.0, 0.0])  # rolls over within seconds: short trials
+    res = run_trials(core, pol, seeds, batch_size=2, on_step=record)
+    assert res["failed"].all()
+    np.testing.assert_array_equal(steps, res["steps"])
+    np.testing.assert_allclose(worst, res["maxpe"], rtol=1e-5)
+
+
 @pytest.mark.slow
 def test_cycle_patterns_and_truncation_lengths():
     from cz150_marl.evaluation.trials import trial_patterns
