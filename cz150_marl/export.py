@@ -813,6 +813,9 @@ def _envelope_protection(env: Any) -> dict[str, Any] | None:
                    "radians(bank_limit_deg))), floored at delta_min; phi_m the measured roll "
                    "[rad]",
             "bank_limit_deg": env.bank_limit_deg, "gain_rad_per_rad": env.bank_limit_gain}
+        if env.bank_limit_trimmed and env.auto_trim:
+            out["bank_limiter"]["centre"] = ("delta_A_ref + b: the reference plus the "
+                                             "integrating trim's aileron bias (auto_trim)")
     return out
 
 

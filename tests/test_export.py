@@ -184,6 +184,7 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert prot["speed_protection"]["protect_airspeed_m_s"] == 12.0
     assert "delta_E_ref - half_range_E" in prot["alpha_limiter"]["law"]
     assert prot["bank_limiter"]["bank_limit_deg"] == 60.0
+    assert "centre" not in prot["bank_limiter"]  # about delta_A_ref (bank_limit_trimmed off)
     integ = side["path_integrator"]
     assert integ["gain_per_s"] == 0.05 and integ["limit_m"] == 10.0 and integ["dt_s"] == 0.04
     assert "path integrator" in side["input"]["channels"][8]["description"]

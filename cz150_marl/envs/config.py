@@ -143,7 +143,11 @@ class EnvConfig:
             - radians(bank_limit_deg)) (right bank; positive aileron rolls left), and for left
             bank at or below the mirror image, so past the limit the authority to roll further
             shrinks and half_range_A / bank_limit_gain beyond it the protection rolls back on
-            its own (docs/modelling.md, "Actions and rewards").
+            its own (docs/modelling.md, "Actions and rewards"). bank_limit_trimmed: with
+            ``auto_trim`` on the aileron, the bounds are about delta_A,ref + b (the trimmed
+            reference, so they move with the integrating trim's bias) instead of about
+            delta_A,ref (off by default; docs/learning.md, section 5, "Stage-3 variants
+            against the MaxPE").
         path_integrator: integral action on the path error in the flight computer (off by
             default, as the paper): the cross-track and down error channels the aircraft
             observes are the measured errors plus a bias b, b_k+1 = clip(b_k + dt *
@@ -241,6 +245,7 @@ class EnvConfig:
     bank_limiter: bool = False
     bank_limit_deg: float = 60.0
     bank_limit_gain: float = 2.0
+    bank_limit_trimmed: bool = False
     path_preview: bool = False
     preview_scale: float = PREVIEW_SCALE
     oracle_delta_c: bool = False
@@ -332,6 +337,9 @@ class EnvConfig:
         if not (0.0 < self.bank_limit_deg < 85.0):
             raise ValueError(f"env.bank_limit_deg must be in (0, 85) degrees, "
                              f"got {self.bank_limit_deg!r}")
+        if not isinstance(self.bank_limit_trimmed, bool):
+            raise ValueError(f"env.bank_limit_trimmed must be true or false, "
+                             f"got {self.bank_limit_trimmed!r}")
         if not (self.bank_limit_gain > 0 and math.isfinite(self.bank_limit_gain)):
             raise ValueError(f"env.bank_limit_gain must be positive, "
                              f"got {self.bank_limit_gain!r}")
@@ -456,7 +464,7 @@ INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_lim
 #: bank limiter's bounds on the aileron).
 PROTECTION_FIELDS = ("alpha_limiter", "alpha_limit_deg", "alpha_limit_gain", "speed_protection",
                      "protect_airspeed", "protect_airspeed_gain", "bank_limiter",
-                     "bank_limit_deg", "bank_limit_gain")
+                     "bank_limit_deg", "bank_limit_gain", "bank_limit_trimmed")
 #: The integrating trim's settings (a layer on the command, between the policy and the floors).
 AUTO_TRIM_FIELDS = ("auto_trim", "auto_trim_tau", "auto_trim_channels", "auto_trim_limit")
 INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", *PROTECTION_FIELDS,

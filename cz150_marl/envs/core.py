@@ -650,7 +650,8 @@ class GameCore:
         delta_T,ref - half_range_T + protect_airspeed_gain (protect_airspeed - V_m). Both
         floors stop at the command limits; ``env.bank_limiter`` bounds the aileron the same
         way from the measured roll (a floor in right bank, a ceiling in left bank; the
-        attitude sensor's draw); unchanged with all off.
+        attitude sensor's draw), about delta_A,ref + b with ``env.bank_limit_trimmed`` and the
+        integrating trim; unchanged with all off.
         """
         if not self.cfg.protected:
             return cmd
@@ -673,8 +674,11 @@ class GameCore:
         if self.cfg.bank_limiter:
             phi = state["x"][:, S.EULER][:, 0] + sensor[:, D.SENSOR_ROLL_PITCH][:, 0]
             push = self.cfg.bank_limit_gain * (phi.abs() - self._bank_limit)
-            floor = ref_cmd[:, 1] - self.action_half[1] + push  # right bank: roll left
-            ceiling = ref_cmd[:, 1] + self.action_half[1] - push  # left bank: roll right
+            centre = ref_cmd[:, 1]
+            if self.cfg.bank_limit_trimmed and self.auto_trim:
+                centre = centre + state["trim_bias"][:, 1]  # zero off the trim's channels
+            floor = centre - self.action_half[1] + push  # right bank: roll left
+            ceiling = centre + self.action_half[1] - push  # left bank: roll right
             parts[1] = torch.where(
                 phi > 0, torch.minimum(torch.maximum(parts[1], floor), self.cmd_max[1]),
                 torch.maximum(torch.minimum(parts[1], ceiling), self.cmd_min[1]))

@@ -175,3 +175,42 @@ def test_bank_limiter_bounds_the_aileron_in_both_directions() -> None:
     with pytest.raises(ValueError, match="bank_limiter must be"):
         EnvConfig(bank_limiter="yes")
     assert EnvConfig(bank_limiter=True).interface_key() != EnvConfig().interface_key()
+
+
+def test_bank_limit_trimmed_moves_the_bounds_with_the_trim_bias() -> None:
+    """``env.bank_limit_trimmed``: with the integrating trim the bank limiter's bounds are about
+    delta_A,ref + b; with b = 0, or without the option, they are the plain limiter's."""
+    common = dict(bank_limiter=True, bank_limit_deg=40.0, bank_limit_gain=3.0, auto_trim=True,
+                  auto_trim_channels=("dA",))
+    plain, moved = _core(**common), _core(bank_limit_trimmed=True, **common)
+    n = 32
+    state = plain.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
+    x = state["x"].clone()
+    x[:, 6] = torch.linspace(-math.radians(80.0), math.radians(80.0), n, dtype=F64)
+    state["x"] = x
+    a = 2 * torch.rand(n, 4, generator=torch.Generator().manual_seed(5), dtype=F64) - 1
+    torch.testing.assert_close(moved.command(state, a), plain.command(state, a))  # b = 0
+    bias = torch.zeros(n, 4, dtype=F64)
+    bias[:, 1] = 0.1
+    state["trim_bias"] = bias
+    ref = plain.bank.lookup(state["pattern"], state["s"]).delta_cmd
+    phi = x[:, 6]
+    push = 3.0 * (phi.abs() - math.radians(40.0))
+    h = plain.action_half[1]
+    for act in (-torch.ones(n, 4, dtype=F64), torch.ones(n, 4, dtype=F64), a):
+        cmd, old = moved.command(state, act), plain.command(state, act)
+        torch.testing.assert_close(cmd[:, [0, 2, 3]], old[:, [0, 2, 3]])
+        floor = (ref[:, 1] + 0.1 - h + push).clamp(max=moved.cmd_max[1])
+        ceiling = (ref[:, 1] + 0.1 + h - push).clamp(min=moved.cmd_min[1])
+        right, left = phi > 0, phi < 0
+        assert (cmd[right, 1] >= floor[right] - 1e-12).all()
+        assert (cmd[left, 1] <= ceiling[left] + 1e-12).all()
+    # a full left-roll command in steep left bank: the plain ceiling is 0.1 lower
+    steep_left = phi < -(math.radians(40.0) + 0.05)
+    full = torch.ones(n, 4, dtype=F64)
+    gap = moved.command(state, full)[steep_left, 1] - plain.command(state, full)[steep_left, 1]
+    assert (gap > 0.05).any() and (gap >= -1e-12).all()
+    with pytest.raises(ValueError, match="bank_limit_trimmed must be"):
+        EnvConfig(bank_limit_trimmed="yes")
+    assert (EnvConfig(bank_limiter=True, bank_limit_trimmed=True).interface_key()
+            != EnvConfig(bank_limiter=True).interface_key())
