@@ -784,8 +784,9 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
 
 def _envelope_protection(env: Any) -> dict[str, Any] | None:
     """The floors the flight computer applies after ``delta_cmd`` (``env.alpha_limiter``,
-    ``env.speed_protection``, ``env.bank_limiter``; docs/modelling.md, "Actions and rewards"),
-    or None without any: the graph outputs the command before them, as the policy computed it.
+    ``env.speed_protection``, ``env.bank_limiter``, ``env.pitch_limiter``; docs/modelling.md,
+    "Actions and rewards"), or None without any: the graph outputs the command before them, as
+    the policy computed it.
     """
     if not env.protected:
         return None
@@ -816,6 +817,14 @@ def _envelope_protection(env: Any) -> dict[str, Any] | None:
         if env.bank_limit_trimmed and env.auto_trim:
             out["bank_limiter"]["centre"] = ("delta_A_ref + b: the reference plus the "
                                              "integrating trim's aileron bias (auto_trim)")
+    if env.pitch_limiter:
+        out["pitch_limiter"] = {
+            "law": "theta_m > 0: delta_E = max(delta_E, delta_E_ref - half_range_E + gain * "
+                   "(theta_m - radians(pitch_limit_deg))), capped at delta_max; theta_m < 0: "
+                   "delta_E = min(delta_E, delta_E_ref + half_range_E - gain * (-theta_m - "
+                   "radians(pitch_limit_deg))), floored at delta_min; theta_m the measured "
+                   "pitch [rad]; after the alpha limiter",
+            "pitch_limit_deg": env.pitch_limit_deg, "gain_rad_per_rad": env.pitch_limit_gain}
     return out
 
 

@@ -29,7 +29,8 @@ CHANNELS = ("V_r", "cross", "down")
 RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]",
               "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
               "env.speed_protection=true", "env.path_integrator=true", "env.path_preview=true",
-              "env.auto_trim=true", "env.auto_trim_channels=[dA,dR]", "env.bank_limiter=true")
+              "env.auto_trim=true", "env.auto_trim_channels=[dA,dR]", "env.bank_limiter=true",
+              "env.pitch_limiter=true")
 
 
 def _need_deploy() -> None:
@@ -185,6 +186,7 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert "delta_E_ref - half_range_E" in prot["alpha_limiter"]["law"]
     assert prot["bank_limiter"]["bank_limit_deg"] == 60.0
     assert "centre" not in prot["bank_limiter"]  # about delta_A_ref (bank_limit_trimmed off)
+    assert prot["pitch_limiter"]["pitch_limit_deg"] == 40.0
     integ = side["path_integrator"]
     assert integ["gain_per_s"] == 0.05 and integ["limit_m"] == 10.0 and integ["dt_s"] == 0.04
     assert "path integrator" in side["input"]["channels"][8]["description"]

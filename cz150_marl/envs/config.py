@@ -148,6 +148,12 @@ class EnvConfig:
             reference, so they move with the integrating trim's bias) instead of about
             delta_A,ref (off by default; docs/learning.md, section 5, "Stage-3 variants
             against the MaxPE").
+        pitch_limiter: a pitch-attitude protection of the same kind on the elevator (off by
+            default, as the paper): beyond pitch_limit_deg of measured pitch theta_m nose up the
+            elevator command is held at or above delta_E,ref - half_range_E + pitch_limit_gain
+            * (theta_m - radians(pitch_limit_deg)) (positive elevator pitches nose down), and
+            nose down at or below the mirror image (docs/learning.md, section 5, "A pitch
+            limiter").
         path_integrator: integral action on the path error in the flight computer (off by
             default, as the paper): the cross-track and down error channels the aircraft
             observes are the measured errors plus a bias b, b_k+1 = clip(b_k + dt *
@@ -246,6 +252,9 @@ class EnvConfig:
     bank_limit_deg: float = 60.0
     bank_limit_gain: float = 2.0
     bank_limit_trimmed: bool = False
+    pitch_limiter: bool = False
+    pitch_limit_deg: float = 40.0
+    pitch_limit_gain: float = 4.0
     path_preview: bool = False
     preview_scale: float = PREVIEW_SCALE
     oracle_delta_c: bool = False
@@ -337,6 +346,15 @@ class EnvConfig:
         if not (0.0 < self.bank_limit_deg < 85.0):
             raise ValueError(f"env.bank_limit_deg must be in (0, 85) degrees, "
                              f"got {self.bank_limit_deg!r}")
+        if not isinstance(self.pitch_limiter, bool):
+            raise ValueError(f"env.pitch_limiter must be true or false, "
+                             f"got {self.pitch_limiter!r}")
+        if not (0.0 < self.pitch_limit_deg < 60.0):
+            raise ValueError(f"env.pitch_limit_deg must be in (0, 60) degrees (the pitch "
+                             f"termination limit), got {self.pitch_limit_deg!r}")
+        if not (self.pitch_limit_gain > 0 and math.isfinite(self.pitch_limit_gain)):
+            raise ValueError(f"env.pitch_limit_gain must be positive, "
+                             f"got {self.pitch_limit_gain!r}")
         if not isinstance(self.bank_limit_trimmed, bool):
             raise ValueError(f"env.bank_limit_trimmed must be true or false, "
                              f"got {self.bank_limit_trimmed!r}")
@@ -410,10 +428,11 @@ class EnvConfig:
 
     @property
     def protected(self) -> bool:
-        """Whether any envelope protection is on (``alpha_limiter``, ``speed_protection`` or
-        ``bank_limiter``).
+        """Whether any envelope protection is on (``alpha_limiter``, ``speed_protection``,
+        ``bank_limiter`` or ``pitch_limiter``).
         """
-        return self.alpha_limiter or self.speed_protection or self.bank_limiter
+        return (self.alpha_limiter or self.speed_protection or self.bank_limiter
+                or self.pitch_limiter)
 
     @property
     def aircraft_obs_names(self) -> tuple[str, ...]:
@@ -464,7 +483,8 @@ INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_lim
 #: bank limiter's bounds on the aileron).
 PROTECTION_FIELDS = ("alpha_limiter", "alpha_limit_deg", "alpha_limit_gain", "speed_protection",
                      "protect_airspeed", "protect_airspeed_gain", "bank_limiter",
-                     "bank_limit_deg", "bank_limit_gain", "bank_limit_trimmed")
+                     "bank_limit_deg", "bank_limit_gain", "bank_limit_trimmed", "pitch_limiter",
+                     "pitch_limit_deg", "pitch_limit_gain")
 #: The integrating trim's settings (a layer on the command, between the policy and the floors).
 AUTO_TRIM_FIELDS = ("auto_trim", "auto_trim_tau", "auto_trim_channels", "auto_trim_limit")
 INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", *PROTECTION_FIELDS,

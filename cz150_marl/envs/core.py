@@ -165,6 +165,7 @@ class GameCore:
         self._alpha_limit = math.radians(cfg.alpha_limit_deg)
         self._alpha_gain = cfg.alpha_limit_gain
         self._bank_limit = math.radians(cfg.bank_limit_deg)
+        self._pitch_limit = math.radians(cfg.pitch_limit_deg)
         std = dcfg.sensor_std if dcfg.sensor_noise else (0.0,) * 13
         self.sensor_std = torch.tensor(std, dtype=dt, device=self.device)
         gstd = dcfg.gps_velocity_std if dcfg.sensor_noise else (0.0,) * 3
@@ -651,7 +652,8 @@ class GameCore:
         floors stop at the command limits; ``env.bank_limiter`` bounds the aileron the same
         way from the measured roll (a floor in right bank, a ceiling in left bank; the
         attitude sensor's draw), about delta_A,ref + b with ``env.bank_limit_trimmed`` and the
-        integrating trim; unchanged with all off.
+        integrating trim; ``env.pitch_limiter`` bounds the elevator the same way from the
+        measured pitch (after the alpha limiter's floor); unchanged with all off.
         """
         if not self.cfg.protected:
             return cmd
@@ -659,8 +661,8 @@ class GameCore:
         if self.cfg.alpha_limiter or self.cfg.speed_protection:
             va, alpha, _ = _air_data(relative_velocity(state["x"], state["wind"],
                                                        self.gust(state)))
-        if self.cfg.speed_protection or self.cfg.bank_limiter:
-            sensor = self._sensor_noise(state)  # one draw for both (the same as observe's)
+        if self.cfg.speed_protection or self.cfg.bank_limiter or self.cfg.pitch_limiter:
+            sensor = self._sensor_noise(state)  # one draw for all (the same as observe's)
         if self.cfg.alpha_limiter:
             alpha = alpha + self._probe_noise(state)[:, 0]
             floor = (ref_cmd[:, 0] - self.action_half[0]
@@ -682,6 +684,14 @@ class GameCore:
             parts[1] = torch.where(
                 phi > 0, torch.minimum(torch.maximum(parts[1], floor), self.cmd_max[1]),
                 torch.maximum(torch.minimum(parts[1], ceiling), self.cmd_min[1]))
+        if self.cfg.pitch_limiter:
+            theta = state["x"][:, S.EULER][:, 1] + sensor[:, D.SENSOR_ROLL_PITCH][:, 1]
+            push = self.cfg.pitch_limit_gain * (theta.abs() - self._pitch_limit)
+            floor = ref_cmd[:, 0] - self.action_half[0] + push  # nose up: pitch down
+            ceiling = ref_cmd[:, 0] + self.action_half[0] - push  # nose down: pitch up
+            parts[0] = torch.where(
+                theta > 0, torch.minimum(torch.maximum(parts[0], floor), self.cmd_max[0]),
+                torch.maximum(torch.minimum(parts[0], ceiling), self.cmd_min[0]))
         return torch.stack(parts, dim=-1)
 
     def applied_action(self, action: torch.Tensor, cmd: torch.Tensor, cmd_ref: torch.Tensor,

@@ -214,3 +214,44 @@ def test_bank_limit_trimmed_moves_the_bounds_with_the_trim_bias() -> None:
         EnvConfig(bank_limit_trimmed="yes")
     assert (EnvConfig(bank_limiter=True, bank_limit_trimmed=True).interface_key()
             != EnvConfig(bank_limiter=True).interface_key())
+
+
+def test_pitch_limiter_bounds_the_elevator_in_both_directions() -> None:
+    """``env.pitch_limiter``: past pitch_limit_deg nose up the elevator is held at or above
+    delta_E,ref - h + K (theta_m - limit) (positive elevator pitches nose down), nose down at
+    or below the mirror image; nothing else changes, and inside the limit nothing at all."""
+    off = _core()
+    on = _core(pitch_limiter=True, pitch_limit_deg=30.0, pitch_limit_gain=3.0)
+    n = 32
+    state = on.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
+    x = state["x"].clone()
+    x[:, 7] = torch.linspace(-math.radians(55.0), math.radians(55.0), n, dtype=F64)
+    state["x"] = x
+    ref = on.bank.lookup(state["pattern"], state["s"]).delta_cmd
+    theta = x[:, 7]
+    push = 3.0 * (theta.abs() - math.radians(30.0))
+    h = on.action_half[0]
+    gen = torch.Generator().manual_seed(6)
+    for a in (-torch.ones(n, 4, dtype=F64), torch.ones(n, 4, dtype=F64),
+              2 * torch.rand(n, 4, generator=gen, dtype=F64) - 1):
+        plain, cmd = off.command(state, a), on.command(state, a)
+        torch.testing.assert_close(cmd[:, 1:], plain[:, 1:])
+        floor = (ref[:, 0] - h + push).clamp(max=on.cmd_max[0])
+        ceiling = (ref[:, 0] + h - push).clamp(min=on.cmd_min[0])
+        up, down = theta > 0, theta < 0
+        assert (cmd[up, 0] >= floor[up] - 1e-12).all()
+        assert (cmd[down, 0] <= ceiling[down] + 1e-12).all()
+        inside = theta.abs() < math.radians(30.0)
+        torch.testing.assert_close(cmd[inside, 0], plain[inside, 0])
+    # far past the limit nose up, a full nose-up command is turned into a nose-down one
+    steep = theta > math.radians(30.0) + h / 3.0 + 0.05
+    assert steep.any()
+    assert (on.command(state, -torch.ones(n, 4, dtype=F64))[steep, 0] > ref[steep, 0]).all()
+    with pytest.raises(ValueError, match="pitch_limit_deg"):
+        EnvConfig(pitch_limit_deg=60.0)
+    with pytest.raises(ValueError, match="pitch_limiter must be"):
+        EnvConfig(pitch_limiter=1)
+    with pytest.raises(ValueError, match="pitch_limit_gain"):
+        EnvConfig(pitch_limit_gain=0.0)
+    assert EnvConfig(pitch_limiter=True).protected
+    assert EnvConfig(pitch_limiter=True).interface_key() != EnvConfig().interface_key()
