@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
@@ -232,10 +233,20 @@ def test_example_falls_back_without_adversary(tmp_path):
         "baselines": ["zero"], "conditions": ["stochastic"], "n_trials": 2, "compile": False,
         "progress": False, "figures": False,
         "adversary": {"search": [str(tmp_path / "none")]}})
-    rec = evaluate(cfg, tmp_path / "out")
+    asked, steps = [], []
+
+    def hook(controller, condition, core):  # evaluate(step_hook=...): one recorder per run
+        asked.append((controller, condition))
+        return lambda new, out, slot_trial, live: steps.append(int(live.sum()))
+
+    rec = evaluate(cfg, tmp_path / "out", step_hook=hook)
     assert rec["adversary"] is None and rec["example"]["condition"] == "stochastic"
     assert any("example episode flown under stochastic" in w for w in rec["warnings"])
     assert (tmp_path / "out" / "tables" / "per_policy.csv").is_file()
+    assert asked == [("Zero", "stochastic")]
+    with open(tmp_path / "out" / "trials.csv", newline="") as f:
+        flown = sum(int(r["steps"]) for r in csv.DictReader(f))
+    assert sum(steps) == flown
 
 
 def test_unclipped_policy_reaches_limits_and_effort_counts_applied_command():
