@@ -675,24 +675,28 @@ class GameCore:
             parts[3] = torch.minimum(torch.maximum(parts[3], floor), self.cmd_max[3])
         if self.cfg.bank_limiter:
             phi = state["x"][:, S.EULER][:, 0] + sensor[:, D.SENSOR_ROLL_PITCH][:, 0]
-            push = self.cfg.bank_limit_gain * (phi.abs() - self._bank_limit)
             centre = ref_cmd[:, 1]
             if self.cfg.bank_limit_trimmed and self.auto_trim:
                 centre = centre + state["trim_bias"][:, 1]  # zero off the trim's channels
-            floor = centre - self.action_half[1] + push  # right bank: roll left
-            ceiling = centre + self.action_half[1] - push  # left bank: roll right
-            parts[1] = torch.where(
-                phi > 0, torch.minimum(torch.maximum(parts[1], floor), self.cmd_max[1]),
-                torch.maximum(torch.minimum(parts[1], ceiling), self.cmd_min[1]))
+            parts[1] = self._attitude_bound(parts[1], 1, phi, centre, self._bank_limit,
+                                            self.cfg.bank_limit_gain)
         if self.cfg.pitch_limiter:
             theta = state["x"][:, S.EULER][:, 1] + sensor[:, D.SENSOR_ROLL_PITCH][:, 1]
-            push = self.cfg.pitch_limit_gain * (theta.abs() - self._pitch_limit)
-            floor = ref_cmd[:, 0] - self.action_half[0] + push  # nose up: pitch down
-            ceiling = ref_cmd[:, 0] + self.action_half[0] - push  # nose down: pitch up
-            parts[0] = torch.where(
-                theta > 0, torch.minimum(torch.maximum(parts[0], floor), self.cmd_max[0]),
-                torch.maximum(torch.minimum(parts[0], ceiling), self.cmd_min[0]))
+            parts[0] = self._attitude_bound(parts[0], 0, theta, ref_cmd[:, 0],
+                                            self._pitch_limit, self.cfg.pitch_limit_gain)
         return torch.stack(parts, dim=-1)
+
+    def _attitude_bound(self, cmd: torch.Tensor, k: int, angle: torch.Tensor,
+                        centre: torch.Tensor, limit: float, gain: float) -> torch.Tensor:
+        """The bank / pitch limiter's law on channel k's command (B,): for angle > 0 a floor
+        centre - half_range + gain (|angle| - limit) (positive aileron / elevator rolls left /
+        pitches nose down), for angle < 0 the mirror ceiling, both within the command limits.
+        """
+        push = gain * (angle.abs() - limit)
+        floor = centre - self.action_half[k] + push
+        ceiling = centre + self.action_half[k] - push
+        return torch.where(angle > 0, torch.minimum(torch.maximum(cmd, floor), self.cmd_max[k]),
+                           torch.maximum(torch.minimum(cmd, ceiling), self.cmd_min[k]))
 
     def applied_action(self, action: torch.Tensor, cmd: torch.Tensor, cmd_ref: torch.Tensor,
                        clip_action: bool = True) -> torch.Tensor:
