@@ -42,6 +42,11 @@ class RewardConfig:
             the ``tracking_position`` term; not in the paper (0 there), an option of this
             project (docs/learning.md, section 5): the paper's exp(-0.37 e) terms are nearly
             flat beyond ~8 m, so they barely tell a 10 m excursion from a 15 m one.
+        k_excess, excess_from: weight (1/m^2) and start (m) of a quadratic penalty on the path
+            error beyond a dead zone, -k_excess * max(|p - p_ref| - excess_from, 0)^2, also
+            booked in ``tracking_position``; not in the paper (0 there), an option of this
+            project aimed at the largest errors, which MaxPE counts (docs/learning.md,
+            section 5, "A penalty on the largest path errors").
         k3: weight of the log control-margin barrier. k4: weight of the command-rate penalty
             (on commands normalised per channel by the half-width of the limit box).
         margin_eps: the 1e-6 inside log(m + eps).
@@ -60,6 +65,8 @@ class RewardConfig:
     k1_airspeed: float = 0.0
     k2_airspeed: float = 0.5
     k_path: float = 0.0
+    k_excess: float = 0.0
+    excess_from: float = 4.0
     k3: float = 0.05
     k4: float = 0.2
     margin_eps: float = 1e-6
@@ -68,6 +75,11 @@ class RewardConfig:
     def __post_init__(self) -> None:
         if not (self.k_path >= 0 and math.isfinite(self.k_path)):
             raise ValueError(f"env.reward.k_path must be non-negative, got {self.k_path!r}")
+        if not (self.k_excess >= 0 and math.isfinite(self.k_excess)):
+            raise ValueError(f"env.reward.k_excess must be non-negative, got {self.k_excess!r}")
+        if not (self.excess_from >= 0 and math.isfinite(self.excess_from)):
+            raise ValueError(
+                f"env.reward.excess_from must be non-negative, got {self.excess_from!r}")
 
 
 @dataclass(frozen=True)

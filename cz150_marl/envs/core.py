@@ -811,6 +811,9 @@ class GameCore:
         if rc.k_path:  # env.reward.k_path: the linear path-error penalty (off: nothing computed)
             terms["tracking_position"] = (terms["tracking_position"]
                                           - rc.k_path * err[:, 7:10].norm(dim=-1))
+        if rc.k_excess:  # env.reward.k_excess: the quadratic penalty beyond the dead zone
+            excess = (err[:, 7:10].norm(dim=-1) - rc.excess_from).clamp(min=0.0)
+            terms["tracking_position"] = terms["tracking_position"] - rc.k_excess * excess ** 2
         terms = {k: torch.nan_to_num(v, 0.0, 0.0, 0.0) for k, v in terms.items()}
         # ---- termination and truncation (docs/modelling.md, "Reset and termination")
         obs = self.observe(new)

@@ -204,7 +204,9 @@ class Cz150ParallelEnv(ParallelEnv):
     ``tracking_attitude``  sum over phi, theta, psi, k1 = 0.2, k2 = 5 1/rad
     ``tracking_position``  sum over along, cross, down, k1 = 0.5, k2 = 0.37 1/m, minus
                            k_path |p - p_ref|, k_path = 0 (off, as in the paper;
-                           ``env.reward.k_path``)
+                           ``env.reward.k_path``), minus k_excess max(|p - p_ref| -
+                           e_0, 0)^2, k_excess = 0 (off; ``env.reward.k_excess``,
+                           e_0 = ``env.reward.excess_from`` = 4 m)
     ``tracking_airspeed``  k1 exp(-k2 abs(V_r - 21 m/s)), k1 = 0 (off, as in the paper)
     ``margin``             k3 sum_i log(m_i + 1e-6), k3 = 0.05
     ``rate``               -k4 sum_i ((cmd_k,i - cmd_k-1,i) / box half-width_i)^2, k4 = 0.2
