@@ -28,6 +28,18 @@ __all__ = ["RewardConfig", "TerminationConfig", "InitialOffsetConfig", "EnvConfi
            "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "env_config_from_dict"]
 
 
+def _check_positive(name: str, value, what: str = "") -> None:
+    """Raise ValueError unless ``value`` is a finite number > 0 (``env.<name>`` in the message)."""
+    if not (isinstance(value, (int, float)) and value > 0 and math.isfinite(value)):
+        raise ValueError(f"env.{name} must be positive{what}, got {value!r}")
+
+
+def _check_non_negative(name: str, value) -> None:
+    """Raise ValueError unless ``value`` is a finite number >= 0."""
+    if not (isinstance(value, (int, float)) and value >= 0 and math.isfinite(value)):
+        raise ValueError(f"env.{name} must be non-negative, got {value!r}")
+
+
 @dataclass(frozen=True)
 class RewardConfig:
     """Reward coefficients of paper III-D (defaults exactly as printed).
@@ -73,13 +85,8 @@ class RewardConfig:
     termination_penalty: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (self.k_path >= 0 and math.isfinite(self.k_path)):
-            raise ValueError(f"env.reward.k_path must be non-negative, got {self.k_path!r}")
-        if not (self.k_excess >= 0 and math.isfinite(self.k_excess)):
-            raise ValueError(f"env.reward.k_excess must be non-negative, got {self.k_excess!r}")
-        if not (self.excess_from >= 0 and math.isfinite(self.excess_from)):
-            raise ValueError(
-                f"env.reward.excess_from must be non-negative, got {self.excess_from!r}")
+        for name in ("k_path", "k_excess", "excess_from"):
+            _check_non_negative(f"reward.{name}", getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -296,8 +303,7 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if self.uncertainty not in MODES:
             raise ValueError(f"env.uncertainty must be one of {MODES}, got {self.uncertainty!r}")
-        if not (self.dt > 0 and math.isfinite(self.dt)):
-            raise ValueError(f"env.dt must be positive, got {self.dt}")
+        _check_positive("dt", self.dt)
         if self.airspeed <= 0:
             raise ValueError(f"env.airspeed must be positive, got {self.airspeed}")
         if not self.kappas or not self.gammas or any(k == 0 for k in self.kappas):
@@ -323,35 +329,24 @@ class EnvConfig:
         if not (0.0 < self.alpha_limit_deg < 90.0):
             raise ValueError(f"env.alpha_limit_deg must be in (0, 90), "
                              f"got {self.alpha_limit_deg!r}")
-        if not (self.alpha_limit_gain > 0 and math.isfinite(self.alpha_limit_gain)):
-            raise ValueError(f"env.alpha_limit_gain must be positive, "
-                             f"got {self.alpha_limit_gain!r}")
+        _check_positive("alpha_limit_gain", self.alpha_limit_gain)
         if not isinstance(self.speed_protection, bool):
             raise ValueError(f"env.speed_protection must be true or false, "
                              f"got {self.speed_protection!r}")
-        if not (0.0 < self.protect_airspeed and math.isfinite(self.protect_airspeed)):
-            raise ValueError(f"env.protect_airspeed must be positive, "
-                             f"got {self.protect_airspeed!r}")
-        if not (self.protect_airspeed_gain > 0 and math.isfinite(self.protect_airspeed_gain)):
-            raise ValueError(f"env.protect_airspeed_gain must be positive, "
-                             f"got {self.protect_airspeed_gain!r}")
+        _check_positive("protect_airspeed", self.protect_airspeed)
+        _check_positive("protect_airspeed_gain", self.protect_airspeed_gain)
         if not isinstance(self.path_preview, bool):
             raise ValueError(f"env.path_preview must be true or false, "
                              f"got {self.path_preview!r}")
-        if not (self.preview_scale > 0 and math.isfinite(self.preview_scale)):
-            raise ValueError(f"env.preview_scale must be positive, got {self.preview_scale!r}")
+        _check_positive("preview_scale", self.preview_scale)
         if not isinstance(self.oracle_delta_c, bool):
             raise ValueError(f"env.oracle_delta_c must be true or false, "
                              f"got {self.oracle_delta_c!r}")
         if not isinstance(self.path_integrator, bool):
             raise ValueError(f"env.path_integrator must be true or false, "
                              f"got {self.path_integrator!r}")
-        if not (self.path_integral_gain > 0 and math.isfinite(self.path_integral_gain)):
-            raise ValueError(f"env.path_integral_gain must be positive, "
-                             f"got {self.path_integral_gain!r}")
-        if not (self.path_integral_limit > 0 and math.isfinite(self.path_integral_limit)):
-            raise ValueError(f"env.path_integral_limit must be positive, "
-                             f"got {self.path_integral_limit!r}")
+        _check_positive("path_integral_gain", self.path_integral_gain)
+        _check_positive("path_integral_limit", self.path_integral_limit)
         if not isinstance(self.bank_limiter, bool):
             raise ValueError(f"env.bank_limiter must be true or false, "
                              f"got {self.bank_limiter!r}")
@@ -364,25 +359,16 @@ class EnvConfig:
         if not (0.0 < self.pitch_limit_deg < 60.0):
             raise ValueError(f"env.pitch_limit_deg must be in (0, 60) degrees (the pitch "
                              f"termination limit), got {self.pitch_limit_deg!r}")
-        if not (self.pitch_limit_gain > 0 and math.isfinite(self.pitch_limit_gain)):
-            raise ValueError(f"env.pitch_limit_gain must be positive, "
-                             f"got {self.pitch_limit_gain!r}")
+        _check_positive("pitch_limit_gain", self.pitch_limit_gain)
         if not isinstance(self.bank_limit_trimmed, bool):
             raise ValueError(f"env.bank_limit_trimmed must be true or false, "
                              f"got {self.bank_limit_trimmed!r}")
-        if not (self.bank_limit_gain > 0 and math.isfinite(self.bank_limit_gain)):
-            raise ValueError(f"env.bank_limit_gain must be positive, "
-                             f"got {self.bank_limit_gain!r}")
+        _check_positive("bank_limit_gain", self.bank_limit_gain)
         if not isinstance(self.auto_trim, bool):
             raise ValueError(f"env.auto_trim must be true or false, got {self.auto_trim!r}")
-        if not (isinstance(self.auto_trim_tau, (int, float)) and self.auto_trim_tau > 0
-                and math.isfinite(self.auto_trim_tau)):
-            raise ValueError(f"env.auto_trim_tau must be positive (seconds), "
-                             f"got {self.auto_trim_tau!r}")
-        if not (isinstance(self.auto_trim_limit, (int, float)) and self.auto_trim_limit > 0
-                and math.isfinite(self.auto_trim_limit)):
-            raise ValueError(f"env.auto_trim_limit must be positive (a fraction of the action "
-                             f"half range), got {self.auto_trim_limit!r}")
+        _check_positive("auto_trim_tau", self.auto_trim_tau, " (seconds)")
+        _check_positive("auto_trim_limit", self.auto_trim_limit,
+                        " (a fraction of the action half range)")
         bad = [c for c in self.auto_trim_channels if c not in COMMAND_CHANNELS]
         if (bad or not self.auto_trim_channels
                 or len(set(self.auto_trim_channels)) != len(self.auto_trim_channels)):
@@ -393,8 +379,7 @@ class EnvConfig:
         if unknown or len(set(self.integral_channels)) != len(self.integral_channels):
             raise ValueError(f"env.integral_channels must be distinct names of {TRACKING_NAMES}, "
                              f"got {self.integral_channels!r}")
-        if not (self.integral_tau > 0 and math.isfinite(self.integral_tau)):
-            raise ValueError(f"env.integral_tau must be positive, got {self.integral_tau}")
+        _check_positive("integral_tau", self.integral_tau)
         if self.integral_mode not in ("filter", "leaky"):
             raise ValueError(f"env.integral_mode must be 'filter' or 'leaky', "
                              f"got {self.integral_mode!r}")
