@@ -34,6 +34,12 @@ def _check_positive(name: str, value, what: str = "") -> None:
         raise ValueError(f"env.{name} must be positive{what}, got {value!r}")
 
 
+def _check_bool(name: str, value) -> None:
+    """Raise ValueError unless ``value`` is a bool (a YAML true / false)."""
+    if not isinstance(value, bool):
+        raise ValueError(f"env.{name} must be true or false, got {value!r}")
+
+
 def _check_non_negative(name: str, value) -> None:
     """Raise ValueError unless ``value`` is a finite number >= 0."""
     if not (isinstance(value, (int, float)) and value >= 0 and math.isfinite(value)):
@@ -318,54 +324,36 @@ class EnvConfig:
         if len(self.ground_velocity_scale) != 3 or not all(s > 0
                                                            for s in self.ground_velocity_scale):
             raise ValueError("env.ground_velocity_scale needs 3 positive values")
-        if not isinstance(self.air_data, bool):
-            raise ValueError(f"env.air_data must be true or false, got {self.air_data!r}")
+        _check_bool("air_data", self.air_data)
         if len(self.air_data_scale) != 2 or not all(s > 0 and math.isfinite(s)
                                                     for s in self.air_data_scale):
             raise ValueError("env.air_data_scale needs 2 positive values")
-        if not isinstance(self.alpha_limiter, bool):
-            raise ValueError(f"env.alpha_limiter must be true or false, "
-                             f"got {self.alpha_limiter!r}")
+        _check_bool("alpha_limiter", self.alpha_limiter)
         if not (0.0 < self.alpha_limit_deg < 90.0):
             raise ValueError(f"env.alpha_limit_deg must be in (0, 90), "
                              f"got {self.alpha_limit_deg!r}")
         _check_positive("alpha_limit_gain", self.alpha_limit_gain)
-        if not isinstance(self.speed_protection, bool):
-            raise ValueError(f"env.speed_protection must be true or false, "
-                             f"got {self.speed_protection!r}")
+        _check_bool("speed_protection", self.speed_protection)
         _check_positive("protect_airspeed", self.protect_airspeed)
         _check_positive("protect_airspeed_gain", self.protect_airspeed_gain)
-        if not isinstance(self.path_preview, bool):
-            raise ValueError(f"env.path_preview must be true or false, "
-                             f"got {self.path_preview!r}")
+        _check_bool("path_preview", self.path_preview)
         _check_positive("preview_scale", self.preview_scale)
-        if not isinstance(self.oracle_delta_c, bool):
-            raise ValueError(f"env.oracle_delta_c must be true or false, "
-                             f"got {self.oracle_delta_c!r}")
-        if not isinstance(self.path_integrator, bool):
-            raise ValueError(f"env.path_integrator must be true or false, "
-                             f"got {self.path_integrator!r}")
+        _check_bool("oracle_delta_c", self.oracle_delta_c)
+        _check_bool("path_integrator", self.path_integrator)
         _check_positive("path_integral_gain", self.path_integral_gain)
         _check_positive("path_integral_limit", self.path_integral_limit)
-        if not isinstance(self.bank_limiter, bool):
-            raise ValueError(f"env.bank_limiter must be true or false, "
-                             f"got {self.bank_limiter!r}")
+        _check_bool("bank_limiter", self.bank_limiter)
         if not (0.0 < self.bank_limit_deg < 85.0):
             raise ValueError(f"env.bank_limit_deg must be in (0, 85) degrees, "
                              f"got {self.bank_limit_deg!r}")
-        if not isinstance(self.pitch_limiter, bool):
-            raise ValueError(f"env.pitch_limiter must be true or false, "
-                             f"got {self.pitch_limiter!r}")
+        _check_bool("pitch_limiter", self.pitch_limiter)
         if not (0.0 < self.pitch_limit_deg < 60.0):
             raise ValueError(f"env.pitch_limit_deg must be in (0, 60) degrees (the pitch "
                              f"termination limit), got {self.pitch_limit_deg!r}")
         _check_positive("pitch_limit_gain", self.pitch_limit_gain)
-        if not isinstance(self.bank_limit_trimmed, bool):
-            raise ValueError(f"env.bank_limit_trimmed must be true or false, "
-                             f"got {self.bank_limit_trimmed!r}")
+        _check_bool("bank_limit_trimmed", self.bank_limit_trimmed)
         _check_positive("bank_limit_gain", self.bank_limit_gain)
-        if not isinstance(self.auto_trim, bool):
-            raise ValueError(f"env.auto_trim must be true or false, got {self.auto_trim!r}")
+        _check_bool("auto_trim", self.auto_trim)
         _check_positive("auto_trim_tau", self.auto_trim_tau, " (seconds)")
         _check_positive("auto_trim_limit", self.auto_trim_limit,
                         " (a fraction of the action half range)")
