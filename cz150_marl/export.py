@@ -664,7 +664,15 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
     units = (list(TRACKING_UNITS) + list(_CMD_UNITS) * 2 + ["-"] * 4 + ["1/m", "rad"])
     shifted = " plus the path integrator's bias b_k (path_integrator)" if (
         core.path_integrator) else ""
-    desc = ([f"measured minus reference {n}" for n in TRACKING_NAMES[:7]]
+    about = " (the wind-corrected reference: wind_reference)" if core.wind_reference else ""
+    att = ([f"measured minus reference {n}{about}" for n in TRACKING_NAMES[:3]]
+           + [f"measured minus reference {TRACKING_NAMES[3]}",
+              f"measured minus reference {TRACKING_NAMES[4]}{about}",
+              f"measured minus reference {TRACKING_NAMES[5]}"]
+           + (["ground course error chi_g - chi_ref (GPS course minus the path's; "
+               "wind_reference)"] if core.wind_reference
+              else [f"measured minus reference {TRACKING_NAMES[6]}"]))
+    desc = (att
             + ["position error along-track (path frame at s_k)",
                "position error cross-track, positive right of the course" + shifted,
                "position error down (z - z_ref)" + shifted]
@@ -769,6 +777,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         if cfg.env.integral_channels else None,
         "envelope_protection": _envelope_protection(cfg.env),
         "path_integrator": _path_integrator(cfg.env),
+        "wind_reference": _wind_reference(cfg.env, core.params.g),
         "auto_trim": _auto_trim(cfg.env),
         "trim_table": {
             "source": "cz150_marl.trim.trim(kappa, gamma, airspeed, aircraft) with the run's "
@@ -826,6 +835,27 @@ def _envelope_protection(env: Any) -> dict[str, Any] | None:
                    "pitch [rad]; after the alpha limiter",
             "pitch_limit_deg": env.pitch_limit_deg, "gain_rad_per_rad": env.pitch_limit_gain}
     return out
+
+
+def _wind_reference(env: Any, g: float) -> dict[str, Any] | None:
+    """How the flight computer forms the rate, roll and heading errors about the
+    wind-corrected reference (``env.wind_reference``; docs/modelling.md, "Observations"), or
+    None without it (the errors are about the trim's references).
+    """
+    if not env.wind_reference:
+        return None
+    return {
+        "applied": "before the graph, by the flight computer: err_p, err_q, err_r and err_phi "
+                   "are taken about the references below, err_psi is the ground course error",
+        "law": "v_g the GPS ground velocity (NED), V_g^2 = v_N^2 + v_E^2, chi_g = atan2(v_E, "
+               "v_N); V_h^2 = V_r^2 (t_N^2 + t_E^2) with t the path's unit tangent; c = "
+               "wrap(psi_m - chi_g + chi_ref - psi_ref); f = min(V_g^2 / (V_h^2 max(cos c, "
+               "0.5)), 3); psi_dot_ref = (q_ref sin phi_ref + r_ref cos phi_ref) / cos "
+               "theta_ref; phi_w = atan(tan phi_ref + (f - 1) V_h psi_dot_ref / g); "
+               "psi_dot_w = f psi_dot_ref; (p, q, r)_w = psi_dot_w (-sin theta_ref, sin phi_w "
+               "cos theta_ref, cos phi_w cos theta_ref); err_psi = wrap(chi_g - chi_ref)",
+        "g_m_s2": float(g),
+    }
 
 
 def _path_integrator(env: Any) -> dict[str, Any] | None:

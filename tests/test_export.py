@@ -30,7 +30,7 @@ RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0
               "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
               "env.speed_protection=true", "env.path_integrator=true", "env.path_preview=true",
               "env.auto_trim=true", "env.auto_trim_channels=[dA,dR]", "env.bank_limiter=true",
-              "env.pitch_limiter=true")
+              "env.pitch_limiter=true", "env.wind_reference=true")
 
 
 def _need_deploy() -> None:
@@ -190,6 +190,10 @@ def test_export_parity_and_sidecar(exported, run_dir):
     integ = side["path_integrator"]
     assert integ["gain_per_s"] == 0.05 and integ["limit_m"] == 10.0 and integ["dt_s"] == 0.04
     assert "path integrator" in side["input"]["channels"][8]["description"]
+    wind = side["wind_reference"]
+    assert "chi_g" in wind["law"] and wind["g_m_s2"] == pytest.approx(9.81)
+    assert "ground course error" in side["input"]["channels"][6]["description"]
+    assert "wind-corrected" in side["input"]["channels"][4]["description"]
     trim = side["auto_trim"]
     assert trim["channels"] == ["dA", "dR"] and trim["tau_s"] == 5.0
     assert set(trim["limit"]) == {"dA", "dR"} and "b_(k+1)" in trim["law"]

@@ -204,6 +204,15 @@ class EnvConfig:
             dE, dA, dR, dT it acts on. auto_trim_limit: a further bound on |b| per channel,
             as a fraction of that channel's ``action_half_range`` (anti-windup: a bias the
             policy never met in training cannot grow past what it can counter).
+        wind_reference: the aircraft's tracking errors and reward take the rates, roll and
+            heading about a wind-corrected reference (off by default, as the paper): the
+            path's reference is the still-air trim, while in a steady wind the turn over ground
+            needs the bank tan phi_w = f tan phi_ref with f = V_g^2 / (V_h^2 cos c) (V_g the
+            GPS ground speed, V_h the trim's, c the crab angle), the yaw rate f psi_dot_ref,
+            and a heading whose ground course follows the path (the heading entry becomes the
+            ground course error). Measured (GPS velocity, heading) in the observation, true in
+            the reward; the adversary and fixed controllers keep the trim reference
+            (docs/modelling.md, "Observations"; docs/learning.md, section 5).
         path_preview: the aircraft also observes the flight plan's next segment (off by
             default, as the paper): its kappa / 0.02 and gamma / 0.21 and the arc length to
             its start divided by ``preview_scale`` [m], channels ``next_kappa``,
@@ -280,6 +289,7 @@ class EnvConfig:
     pitch_limiter: bool = False
     pitch_limit_deg: float = 40.0
     pitch_limit_gain: float = 4.0
+    wind_reference: bool = False
     path_preview: bool = False
     preview_scale: float = PREVIEW_SCALE
     oracle_delta_c: bool = False
@@ -346,6 +356,7 @@ class EnvConfig:
         if not (0.0 < self.bank_limit_deg < 85.0):
             raise ValueError(f"env.bank_limit_deg must be in (0, 85) degrees, "
                              f"got {self.bank_limit_deg!r}")
+        _check_bool("wind_reference", self.wind_reference)
         _check_bool("pitch_limiter", self.pitch_limiter)
         if not (0.0 < self.pitch_limit_deg < 60.0):
             raise ValueError(f"env.pitch_limit_deg must be in (0, 60) degrees (the pitch "
@@ -458,7 +469,7 @@ OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
                       "air_data", "air_data_scale", "integral_channels", "integral_tau",
                       "integral_mode", "integral_scale", "obs_squash", "path_integrator",
                       "path_integral_gain", "path_integral_limit", "path_preview",
-                      "preview_scale", "oracle_delta_c")
+                      "preview_scale", "oracle_delta_c", "wind_reference")
 #: The path-error integrator's settings (a part of the observation's on-board processing).
 INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_limit")
 #: The aircraft policy's whole interface: its observation and the action-to-command map

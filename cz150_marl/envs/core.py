@@ -112,6 +112,11 @@ INFO_KEYS: dict[str, tuple[int, ...]] = {
 END_CAUSES = ("nonfinite", "path_error", "airspeed_low", "airspeed_high", "roll", "pitch")
 
 
+#: The bound on the wind reference's turn scale f (a 1.7 times faster ground speed; the
+#: tightest turns' 42 deg still-air bank becomes at most 70 deg).
+_WIND_REF_MAX_SCALE = 3.0
+
+
 def _path_frame(v: torch.Tensor, course: torch.Tensor) -> torch.Tensor:
     """NED vectors (B, 3) in the path frame of a reference course (along, cross right +, down)."""
     c, s = torch.cos(course), torch.sin(course)
@@ -205,6 +210,8 @@ class GameCore:
         self.path_integrator = bool(cfg.path_integrator)
         self._bias_index = [TRACKING_NAMES.index("cross"), TRACKING_NAMES.index("down")]
         self._bias_gain = cfg.dt * cfg.path_integral_gain
+        # the wind-corrected attitude reference of the aircraft's errors (env.wind_reference)
+        self.wind_reference = bool(cfg.wind_reference)
         # the integrating trim: b += dt / tau (delta_cmd - delta_cmd_ref - b) on its channels
         self.auto_trim = bool(cfg.auto_trim)
         self._trim_gain = torch.tensor(
@@ -409,12 +416,65 @@ class GameCore:
         reference course, cross-track to its right, down (``GROUND_VELOCITY_NAMES``). With
         ``noisy`` the GPS velocity noise (``disturbances.gps_velocity_std``, NED) is added.
         """
+        v = self.ground_velocity(state, noisy) - self.cfg.airspeed * ref.tangent
+        return _path_frame(v, ref.course)
+
+    def ground_velocity(self, state: dict[str, torch.Tensor], noisy: bool) -> torch.Tensor:
+        """The GPS ground velocity (B, 3) in NED [m/s]: the inertial velocity (body axes in
+        the state) rotated into NED, with ``noisy`` plus the GPS velocity noise (one draw per
+        step, shared by every use of the measurement).
+        """
         x = state["x"]
-        v = body_to_ned(x[:, S.EULER], x[:, S.VEL]) - self.cfg.airspeed * ref.tangent
+        v = body_to_ned(x[:, S.EULER], x[:, S.VEL])
         if noisy:
             v = v + self.gps_velocity_std * rng.normal(state["key"], state["t"], rng.CH_GPS, 3,
                                                        self.dtype)
-        return _path_frame(v, ref.course)
+        return v
+
+    def wind_referenced(self, err: torch.Tensor, state: dict[str, torch.Tensor], ref: Any,
+                        noisy: bool) -> torch.Tensor:
+        """The tracking error (B, 13) with its rate, roll and heading entries taken about the
+        wind-corrected reference (``env.wind_reference``; docs/modelling.md, "Observations").
+
+        The path's reference is the still-air trim; in a steady wind the turn over ground
+        needs a different bank and heading. With V_g the horizontal GPS ground speed, chi_g
+        its course, V_h the trim's horizontal speed and c the crab angle (heading minus
+        ground course, less the trim's own), f = V_g^2 / (V_h^2 cos c) scales the turn's
+        centripetal acceleration V_h psi_dot_ref (the coordinated turn that holds the path's
+        curvature over ground): tan phi_w = tan phi_ref + (f - 1) V_h psi_dot_ref / g and
+        psi_dot_w = f psi_dot_ref (a straight segment keeps its trim); the rate references
+        are the steady-turn kinematics of (phi_w, theta_ref, psi_dot_w); the heading entry
+        becomes the ground course error chi_g - chi_ref. In still air on the trim, f = 1 and
+        the error is the trim's. ``err`` is :meth:`_errors`'s (measured with ``noisy``, else
+        true), ``ref`` its reference; the pitch, airspeed, position and specific force entries
+        are unchanged.
+        """
+        v = self.ground_velocity(state, noisy)
+        vg2 = v[:, 0] ** 2 + v[:, 1] ** 2
+        chi_g = torch.atan2(v[:, 1], v[:, 0])
+        psi_m = ref.psi + err[:, 6]
+        crab = _wrap(psi_m - chi_g + ref.course - ref.psi)
+        vh2 = self.cfg.airspeed ** 2 * (ref.tangent[:, 0] ** 2 + ref.tangent[:, 1] ** 2)
+        f = (vg2 / (vh2 * torch.cos(crab).clamp(min=0.5))).clamp(max=_WIND_REF_MAX_SCALE)
+        phi_t, theta_t = ref.state[:, S.ROLL_PITCH].unbind(-1)
+        rates_t = ref.state[:, S.RATES]
+        psi_dot_t = (rates_t[:, 1] * torch.sin(phi_t) + rates_t[:, 2] * torch.cos(phi_t)
+                     ) / torch.cos(theta_t)
+        # the turn's extra centripetal acceleration (f - 1) V_h psi_dot_ref, banked for; a
+        # straight trim's own bank (the propeller's torque and slipstream) is kept as it is
+        phi_w = torch.atan(torch.tan(phi_t) + (f - 1.0) * vh2.sqrt() * psi_dot_t / self.params.g)
+        psi_dot_w = f * psi_dot_t
+        rates_w = psi_dot_w.unsqueeze(-1) * torch.stack(
+            (-torch.sin(theta_t), torch.sin(phi_w) * torch.cos(theta_t),
+             torch.cos(phi_w) * torch.cos(theta_t)), dim=-1)
+        return torch.cat((
+            err[:, 0:3] + rates_t - rates_w,
+            err[:, 3:4],
+            (err[:, 4] + phi_t - phi_w).unsqueeze(-1),
+            err[:, 5:6],
+            _wrap(chi_g - ref.course).unsqueeze(-1),
+            err[:, 7:],
+        ), dim=-1)
 
     def air_data(self, state: dict[str, torch.Tensor], noisy: bool) -> torch.Tensor:
         """Angle of attack and sideslip (B, 2) [rad] of the air-relative velocity (steady wind
@@ -511,8 +571,9 @@ class GameCore:
         """
         err, _, ref = self._errors(state, noisy=True)
         e = self.scaled_errors(err)
-        g = self.guidance_error(err, state)
-        e_air = self.scaled_errors(g) if self.path_integrator else e
+        own = self.wind_referenced(err, state, ref, noisy=True) if self.wind_reference else err
+        g = self.guidance_error(own, state)
+        e_air = self.scaled_errors(g) if (self.path_integrator or self.wind_reference) else e
         cmd_prev = state["cmd_prev"]
         margin = self.margin(cmd_prev, ref.delta_cmd)
         parts = [
@@ -524,6 +585,8 @@ class GameCore:
             (ref.gamma / GAMMA_SCALE).unsqueeze(-1),
         ]
         extra = {}
+        if self.wind_reference:
+            extra["aircraft_error"] = own
         if self.path_integrator:
             extra["path_bias"] = state["path_bias"]
         if self.observe_ground_velocity:
@@ -566,7 +629,7 @@ class GameCore:
         reads it, :meth:`guidance_error`).
         """
         cmd_ref, cmd_prev = obs["cmd_ref"], state["cmd_prev"]
-        parts = [self.guidance_error(obs["tracking_error"], obs), cmd_ref, cmd_prev,
+        parts = [self.guidance_error(self.aircraft_error(obs), obs), cmd_ref, cmd_prev,
                  self.margin(cmd_prev, cmd_ref),
                  obs["kappa"].unsqueeze(-1), obs["gamma"].unsqueeze(-1)]
         if self.observe_ground_velocity:
@@ -580,6 +643,14 @@ class GameCore:
         if self.oracle_dim:  # already in its normalised units (no physical form to export)
             parts.append(obs["aircraft"][:, -self.oracle_dim:])
         return torch.cat(parts, dim=-1)
+
+    def aircraft_error(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The raw tracking error (B, 13) the aircraft's observation is made of: with
+        ``env.wind_reference`` about the wind-corrected reference (``obs["aircraft_error"]``,
+        :meth:`wind_referenced`), else ``obs["tracking_error"]`` (the trim reference, which the
+        adversary and fixed controllers always read).
+        """
+        return obs["aircraft_error"] if self.wind_reference else obs["tracking_error"]
 
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:
         """The step-info entries with neutral values (what reset reports)."""
@@ -796,7 +867,9 @@ class GameCore:
         if self.auto_trim:
             new["trim_bias"] = self._next_trim_bias(state["trim_bias"], trimmed, ref_cmd)
         # ---- reward on the true errors at k+1 and the command of step k
-        err, airspeed, _ = self._errors(new, noisy=False)
+        err, airspeed, ref_next = self._errors(new, noisy=False)
+        if self.wind_reference:  # the aircraft is paid for the attitude the wind needs
+            err = self.wind_referenced(err, new, ref_next, noisy=False)
         track = self.k1 * torch.exp(-self.k2 * err[:, :10][:, [0, 1, 2, 4, 5, 6, 7, 8, 9]].abs())
         rc = self.cfg.reward
         m = self.margin(cmd, ref_cmd)
@@ -819,7 +892,7 @@ class GameCore:
         obs = self.observe(new)
         if self.integral_index:
             # the on-board filter of the measured errors (docs/modelling.md, "Observations")
-            meas = self.guidance_error(obs["tracking_error"], obs)[:, self.integral_index]
+            meas = self.guidance_error(self.aircraft_error(obs), obs)[:, self.integral_index]
             new["integ"] = state["integ"] + self._integral_gain * (
                 self._integral_input * meas - state["integ"])
         if self.path_integrator:
