@@ -664,13 +664,13 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
     units = (list(TRACKING_UNITS) + list(_CMD_UNITS) * 2 + ["-"] * 4 + ["1/m", "rad"])
     shifted = " plus the path integrator's bias b_k (path_integrator)" if (
         core.path_integrator) else ""
-    about = " (the wind-corrected reference: wind_reference)" if core.wind_reference else ""
+    about = " (the wind-corrected reference: wind_reference)" if core.wind_observed else ""
     att = ([f"measured minus reference {n}{about}" for n in TRACKING_NAMES[:3]]
            + [f"measured minus reference {TRACKING_NAMES[3]}",
               f"measured minus reference {TRACKING_NAMES[4]}{about}",
               f"measured minus reference {TRACKING_NAMES[5]}"]
            + (["ground course error chi_g - chi_ref (GPS course minus the path's; "
-               "wind_reference)"] if core.wind_reference
+               "wind_reference)"] if core.cfg.wind_reference == "full"
               else [f"measured minus reference {TRACKING_NAMES[6]}"]))
     desc = (att
             + ["position error along-track (path frame at s_k)",
@@ -842,18 +842,21 @@ def _wind_reference(env: Any, g: float) -> dict[str, Any] | None:
     wind-corrected reference (``env.wind_reference``; docs/modelling.md, "Observations"), or
     None without it (the errors are about the trim's references).
     """
-    if not env.wind_reference:
-        return None
+    if env.wind_reference not in ("bank", "full"):
+        return None  # "reward" shapes training only: the policy reads the trim's errors
+    heading = ("err_psi = wrap(chi_g - chi_ref), the ground course error" if
+               env.wind_reference == "full" else "err_psi stays psi_m - psi_ref")
     return {
         "applied": "before the graph, by the flight computer: err_p, err_q, err_r and err_phi "
-                   "are taken about the references below, err_psi is the ground course error",
+                   "are taken about the references below; " + heading,
         "law": "v_g the GPS ground velocity (NED), V_g^2 = v_N^2 + v_E^2, chi_g = atan2(v_E, "
                "v_N); V_h^2 = V_r^2 (t_N^2 + t_E^2) with t the path's unit tangent; c = "
                "wrap(psi_m - chi_g + chi_ref - psi_ref); f = min(V_g^2 / (V_h^2 max(cos c, "
                "0.5)), 3); psi_dot_ref = (q_ref sin phi_ref + r_ref cos phi_ref) / cos "
                "theta_ref; phi_w = atan(tan phi_ref + (f - 1) V_h psi_dot_ref / g); "
                "psi_dot_w = f psi_dot_ref; (p, q, r)_w = psi_dot_w (-sin theta_ref, sin phi_w "
-               "cos theta_ref, cos phi_w cos theta_ref); err_psi = wrap(chi_g - chi_ref)",
+               "cos theta_ref, cos phi_w cos theta_ref)",
+        "mode": env.wind_reference,
         "g_m_s2": float(g),
     }
 

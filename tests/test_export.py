@@ -30,7 +30,7 @@ RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0
               "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
               "env.speed_protection=true", "env.path_integrator=true", "env.path_preview=true",
               "env.auto_trim=true", "env.auto_trim_channels=[dA,dR]", "env.bank_limiter=true",
-              "env.pitch_limiter=true", "env.wind_reference=true")
+              "env.pitch_limiter=true", "env.wind_reference=full")
 
 
 def _need_deploy() -> None:

@@ -25,7 +25,10 @@ from cz150_marl.paths import GAMMA_REF, K_REF
 from cz150_marl.uncertainty import MODES
 
 __all__ = ["RewardConfig", "TerminationConfig", "InitialOffsetConfig", "EnvConfig",
-           "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "env_config_from_dict"]
+           "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "WIND_REFERENCES", "env_config_from_dict"]
+
+#: Settings of ``env.wind_reference``: where the wind-corrected attitude reference applies.
+WIND_REFERENCES = ("off", "reward", "bank", "full")
 
 
 def _check_positive(name: str, value, what: str = "") -> None:
@@ -204,15 +207,18 @@ class EnvConfig:
             dE, dA, dR, dT it acts on. auto_trim_limit: a further bound on |b| per channel,
             as a fraction of that channel's ``action_half_range`` (anti-windup: a bias the
             policy never met in training cannot grow past what it can counter).
-        wind_reference: the aircraft's tracking errors and reward take the rates, roll and
-            heading about a wind-corrected reference (off by default, as the paper): the
-            path's reference is the still-air trim, while in a steady wind the turn over ground
-            needs the bank tan phi_w = f tan phi_ref with f = V_g^2 / (V_h^2 cos c) (V_g the
-            GPS ground speed, V_h the trim's, c the crab angle), the yaw rate f psi_dot_ref,
-            and a heading whose ground course follows the path (the heading entry becomes the
-            ground course error). Measured (GPS velocity, heading) in the observation, true in
-            the reward; the adversary and fixed controllers keep the trim reference
-            (docs/modelling.md, "Observations"; docs/learning.md, section 5).
+        wind_reference: a wind-corrected attitude reference for the aircraft ("off" by
+            default, as the paper). The path's reference is the still-air trim, while in a
+            steady wind the turn over ground needs the bank tan phi_w = tan phi_ref + (f - 1)
+            V_h psi_dot_ref / g with f = V_g^2 / (V_h^2 cos c) (V_g the GPS ground speed, V_h
+            the trim's, c the crab angle), the yaw rate f psi_dot_ref, and a heading whose
+            ground course follows the path. "reward": the reward's rate, roll and heading
+            terms are paid about it (the heading term on the ground course error), the
+            observation is the trim's; "bank": the observation's rate and roll errors as well
+            (measured: GPS velocity, heading), its heading error stays the trim's; "full": the
+            observation's heading entry becomes the ground course error too. The adversary
+            and fixed controllers keep the trim reference (docs/modelling.md,
+            "Observations"; docs/learning.md, section 5).
         path_preview: the aircraft also observes the flight plan's next segment (off by
             default, as the paper): its kappa / 0.02 and gamma / 0.21 and the arc length to
             its start divided by ``preview_scale`` [m], channels ``next_kappa``,
@@ -289,7 +295,7 @@ class EnvConfig:
     pitch_limiter: bool = False
     pitch_limit_deg: float = 40.0
     pitch_limit_gain: float = 4.0
-    wind_reference: bool = False
+    wind_reference: str = "off"
     path_preview: bool = False
     preview_scale: float = PREVIEW_SCALE
     oracle_delta_c: bool = False
@@ -356,7 +362,9 @@ class EnvConfig:
         if not (0.0 < self.bank_limit_deg < 85.0):
             raise ValueError(f"env.bank_limit_deg must be in (0, 85) degrees, "
                              f"got {self.bank_limit_deg!r}")
-        _check_bool("wind_reference", self.wind_reference)
+        if self.wind_reference not in WIND_REFERENCES:
+            raise ValueError(f"env.wind_reference must be one of {WIND_REFERENCES}, got "
+                             f"{self.wind_reference!r}")
         _check_bool("pitch_limiter", self.pitch_limiter)
         if not (0.0 < self.pitch_limit_deg < 60.0):
             raise ValueError(f"env.pitch_limit_deg must be in (0, 60) degrees (the pitch "

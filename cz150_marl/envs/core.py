@@ -210,8 +210,11 @@ class GameCore:
         self.path_integrator = bool(cfg.path_integrator)
         self._bias_index = [TRACKING_NAMES.index("cross"), TRACKING_NAMES.index("down")]
         self._bias_gain = cfg.dt * cfg.path_integral_gain
-        # the wind-corrected attitude reference of the aircraft's errors (env.wind_reference)
-        self.wind_reference = bool(cfg.wind_reference)
+        # the wind-corrected attitude reference (env.wind_reference): in the aircraft's reward
+        # unless "off", in its observation for "bank" (rates, roll) and "full" (and heading)
+        self.wind_reward = cfg.wind_reference != "off"
+        self.wind_observed = cfg.wind_reference in ("bank", "full")
+        self._wind_course_observed = cfg.wind_reference == "full"
         # the integrating trim: b += dt / tau (delta_cmd - delta_cmd_ref - b) on its channels
         self.auto_trim = bool(cfg.auto_trim)
         self._trim_gain = torch.tensor(
@@ -432,7 +435,7 @@ class GameCore:
         return v
 
     def wind_referenced(self, err: torch.Tensor, state: dict[str, torch.Tensor], ref: Any,
-                        noisy: bool) -> torch.Tensor:
+                        noisy: bool, course: bool = True) -> torch.Tensor:
         """The tracking error (B, 13) with its rate, roll and heading entries taken about the
         wind-corrected reference (``env.wind_reference``; docs/modelling.md, "Observations").
 
@@ -444,7 +447,8 @@ class GameCore:
         curvature over ground): tan phi_w = tan phi_ref + (f - 1) V_h psi_dot_ref / g and
         psi_dot_w = f psi_dot_ref (a straight segment keeps its trim); the rate references
         are the steady-turn kinematics of (phi_w, theta_ref, psi_dot_w); the heading entry
-        becomes the ground course error chi_g - chi_ref. In still air on the trim, f = 1 and
+        becomes the ground course error chi_g - chi_ref (with ``course``; else it stays the
+        trim's heading error). In still air on the trim, f = 1 and
         the error is the trim's. ``err`` is :meth:`_errors`'s (measured with ``noisy``, else
         true), ``ref`` its reference; the pitch, airspeed, position and specific force entries
         are unchanged.
@@ -472,7 +476,7 @@ class GameCore:
             err[:, 3:4],
             (err[:, 4] + phi_t - phi_w).unsqueeze(-1),
             err[:, 5:6],
-            _wrap(chi_g - ref.course).unsqueeze(-1),
+            _wrap(chi_g - ref.course).unsqueeze(-1) if course else err[:, 6:7],
             err[:, 7:],
         ), dim=-1)
 
@@ -571,9 +575,11 @@ class GameCore:
         """
         err, _, ref = self._errors(state, noisy=True)
         e = self.scaled_errors(err)
-        own = self.wind_referenced(err, state, ref, noisy=True) if self.wind_reference else err
+        own = (self.wind_referenced(err, state, ref, noisy=True,
+                                    course=self._wind_course_observed)
+               if self.wind_observed else err)
         g = self.guidance_error(own, state)
-        e_air = self.scaled_errors(g) if (self.path_integrator or self.wind_reference) else e
+        e_air = self.scaled_errors(g) if (self.path_integrator or self.wind_observed) else e
         cmd_prev = state["cmd_prev"]
         margin = self.margin(cmd_prev, ref.delta_cmd)
         parts = [
@@ -585,7 +591,7 @@ class GameCore:
             (ref.gamma / GAMMA_SCALE).unsqueeze(-1),
         ]
         extra = {}
-        if self.wind_reference:
+        if self.wind_observed:
             extra["aircraft_error"] = own
         if self.path_integrator:
             extra["path_bias"] = state["path_bias"]
@@ -646,11 +652,12 @@ class GameCore:
 
     def aircraft_error(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """The raw tracking error (B, 13) the aircraft's observation is made of: with
-        ``env.wind_reference`` about the wind-corrected reference (``obs["aircraft_error"]``,
+        ``env.wind_reference`` bank or full about the wind-corrected reference
+        (``obs["aircraft_error"]``,
         :meth:`wind_referenced`), else ``obs["tracking_error"]`` (the trim reference, which the
         adversary and fixed controllers always read).
         """
-        return obs["aircraft_error"] if self.wind_reference else obs["tracking_error"]
+        return obs["aircraft_error"] if self.wind_observed else obs["tracking_error"]
 
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:
         """The step-info entries with neutral values (what reset reports)."""
@@ -868,7 +875,7 @@ class GameCore:
             new["trim_bias"] = self._next_trim_bias(state["trim_bias"], trimmed, ref_cmd)
         # ---- reward on the true errors at k+1 and the command of step k
         err, airspeed, ref_next = self._errors(new, noisy=False)
-        if self.wind_reference:  # the aircraft is paid for the attitude the wind needs
+        if self.wind_reward:  # the aircraft is paid for the attitude the wind needs
             err = self.wind_referenced(err, new, ref_next, noisy=False)
         track = self.k1 * torch.exp(-self.k2 * err[:, :10][:, [0, 1, 2, 4, 5, 6, 7, 8, 9]].abs())
         rc = self.cfg.reward

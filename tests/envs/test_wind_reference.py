@@ -43,13 +43,14 @@ def _on_trim(core: GameCore, s: float, wind: torch.Tensor) -> tuple[dict, object
 
 @pytest.fixture(scope="module")
 def core() -> GameCore:
-    return GameCore(EnvConfig.quiet(wind_reference=True, dtype="float64"))
+    return GameCore(EnvConfig.quiet(wind_reference="full", dtype="float64"))
 
 
 def test_bad_config_raises_and_part_of_the_interface() -> None:
-    with pytest.raises(ValueError, match="wind_reference must be"):
-        EnvConfig(wind_reference=1)
-    assert EnvConfig(wind_reference=True).interface_key() != EnvConfig().interface_key()
+    for bad in (True, "on", 1):
+        with pytest.raises(ValueError, match="wind_reference must be one of"):
+            EnvConfig(wind_reference=bad)
+    assert EnvConfig(wind_reference="full").interface_key() != EnvConfig().interface_key()
 
 
 @pytest.mark.parametrize("s", [30.0, 150.0, 300.0, 600.0])
@@ -99,37 +100,41 @@ def test_tail_wind_banks_steeper_head_wind_shallower(core) -> None:
         torch.testing.assert_close(phi_w[0], want_phi)
 
 
-def test_adversary_and_context_keep_the_trim_reference() -> None:
-    """The option changes the aircraft's observation (only its rate, roll and heading
-    channels) and nothing the adversary or a fixed controller reads."""
+@pytest.mark.parametrize("mode, changed", [
+    ("reward", []), ("bank", CHANGED[:4]), ("full", CHANGED)])
+def test_adversary_and_context_keep_the_trim_reference(mode, changed) -> None:
+    """The option changes the aircraft's observation (its rate and roll channels with
+    "bank", and the heading with "full"; nothing with "reward") and nothing the adversary or
+    a fixed controller reads."""
     opts = dict(uncertainty="adversarial", dtype="float64")
-    on, off = GameCore(EnvConfig(wind_reference=True, **opts)), GameCore(EnvConfig(**opts))
-    n = 6
-    seed, ep = torch.arange(n), torch.zeros(n, dtype=torch.long)
-    state, obs_on = on.fresh(seed, ep)
-    _, obs_off = off.fresh(seed, ep)
+    on, off = GameCore(EnvConfig(wind_reference=mode, **opts)), GameCore(EnvConfig(**opts))
+    state, _ = _on_trim(on, 150.0, torch.tensor([2.0, 5.0, 0.0]))  # in the first turn
+    n = state["x"].shape[0]
     gen = torch.Generator().manual_seed(0)
     for _ in range(40):
-        a = 2 * torch.rand(n, 4, generator=gen, dtype=torch.float64) - 1
+        a = 0.3 * (2 * torch.rand(n, 4, generator=gen, dtype=torch.float64) - 1)
         b = 2 * torch.rand(n, 6, generator=gen, dtype=torch.float64) - 1
         obs_on, obs_off = on.observe(state), off.observe(state)
         torch.testing.assert_close(obs_on["adversary"], obs_off["adversary"])
         torch.testing.assert_close(obs_on["tracking_error"], obs_off["tracking_error"])
-        keep = [i for i in range(obs_on["aircraft"].shape[1]) if i not in CHANGED]
+        keep = [i for i in range(obs_on["aircraft"].shape[1]) if i not in changed]
         torch.testing.assert_close(obs_on["aircraft"][:, keep], obs_off["aircraft"][:, keep])
-        # the raw observation (what an exported policy takes) is the wind-referenced error
+        # the raw observation (what an exported policy takes) is the error the policy reads
         raw = on.raw_observation(state, obs_on)
-        torch.testing.assert_close(raw[:, :13], obs_on["aircraft_error"])
+        torch.testing.assert_close(raw[:, :13], on.aircraft_error(obs_on))
         state, _ = on.step(state, a, b)
-    # with steady wind the aircraft's channels do differ somewhere
-    assert not torch.allclose(obs_on["aircraft"][:, CHANGED], obs_off["aircraft"][:, CHANGED])
+    # with steady wind the aircraft's changed channels do differ
+    for i in changed:
+        assert not torch.allclose(obs_on["aircraft"][:, i], obs_off["aircraft"][:, i])
 
 
-def test_reward_pays_the_wind_referenced_attitude() -> None:
+@pytest.mark.parametrize("mode", ["reward", "bank", "full"])
+def test_reward_pays_the_wind_referenced_attitude(mode) -> None:
     """The attitude and rate terms of the reward are the paper's exp terms of the true
-    wind-referenced errors; the position terms are unchanged."""
+    wind-referenced errors (the heading term on the ground course error) in every mode; the
+    position terms are unchanged."""
     opts = dict(uncertainty="stochastic", dtype="float64")
-    on, off = GameCore(EnvConfig(wind_reference=True, **opts)), GameCore(EnvConfig(**opts))
+    on, off = GameCore(EnvConfig(wind_reference=mode, **opts)), GameCore(EnvConfig(**opts))
     n = 4
     state, _ = on.fresh(torch.arange(n), torch.zeros(n, dtype=torch.long))
     a = torch.full((n, 4), 0.1, dtype=torch.float64)
