@@ -458,8 +458,21 @@ class EnvConfig:
         return self.replace(**{f: getattr(other, f) for f in INTERFACE_FIELDS})
 
     def interface_key(self) -> tuple[Any, ...]:
-        """The values of :data:`INTERFACE_FIELDS` (equal keys: the same aircraft interface)."""
-        return tuple(getattr(self, f) for f in INTERFACE_FIELDS)
+        """The values of :data:`INTERFACE_FIELDS` (equal keys: the same aircraft interface;
+        ``wind_reference="reward"`` shapes only the training reward, so it counts as "off").
+        """
+        return tuple(self._interface_value(f) for f in INTERFACE_FIELDS)
+
+    def interface_differences(self, other: EnvConfig) -> list[str]:
+        """The :data:`INTERFACE_FIELDS` in which ``other``'s aircraft interface differs."""
+        return [f for f in INTERFACE_FIELDS
+                if self._interface_value(f) != other._interface_value(f)]
+
+    def _interface_value(self, name: str) -> Any:
+        value = getattr(self, name)
+        if name == "wind_reference" and value == "reward":
+            return "off"
+        return value
 
     @classmethod
     def quiet(cls, **changes: Any) -> EnvConfig:

@@ -25,7 +25,6 @@ import json
 import shutil
 from pathlib import Path
 
-from cz150_marl.envs.config import INTERFACE_FIELDS
 from cz150_marl.training.models import EnsemblePolicyNet, GaussianPolicyNet, save_policy
 
 __all__ = ["build_ensemble", "parse_member"]
@@ -68,8 +67,7 @@ def build_ensemble(out: str | Path, members: list[str]) -> Path:
         if first is None:
             first = (run, cfg)
         else:
-            diff = [f for f in INTERFACE_FIELDS
-                    if getattr(cfg.env, f) != getattr(first[1].env, f)]
+            diff = cfg.env.interface_differences(first[1].env)
             if cfg.ppo.hidden != first[1].ppo.hidden:
                 diff.append("ppo.hidden")
             if diff:

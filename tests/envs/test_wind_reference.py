@@ -51,6 +51,11 @@ def test_bad_config_raises_and_part_of_the_interface() -> None:
         with pytest.raises(ValueError, match="wind_reference must be one of"):
             EnvConfig(wind_reference=bad)
     assert EnvConfig(wind_reference="full").interface_key() != EnvConfig().interface_key()
+    # "reward" shapes only the training reward: the same aircraft interface as "off"
+    assert EnvConfig(wind_reference="reward").interface_key() == EnvConfig().interface_key()
+    assert EnvConfig(wind_reference="reward").interface_differences(EnvConfig()) == []
+    assert EnvConfig(wind_reference="bank").interface_differences(
+        EnvConfig(wind_reference="reward")) == ["wind_reference"]
 
 
 @pytest.mark.parametrize("s", [30.0, 150.0, 300.0, 600.0])
