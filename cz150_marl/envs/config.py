@@ -455,7 +455,7 @@ class EnvConfig:
         aircraft observes, how its action maps to commands). The evaluation flies each trained
         policy through the interface it was trained with.
         """
-        return self.replace(**{f: getattr(other, f) for f in INTERFACE_FIELDS})
+        return self.replace(**{f: other._interface_value(f) for f in INTERFACE_FIELDS})
 
     def interface_key(self) -> tuple[Any, ...]:
         """The values of :data:`INTERFACE_FIELDS` (equal keys: the same aircraft interface;
@@ -469,6 +469,9 @@ class EnvConfig:
                 if self._interface_value(f) != other._interface_value(f)]
 
     def _interface_value(self, name: str) -> Any:
+        """Field ``name`` as part of the aircraft interface (``wind_reference="reward"``, a
+        training reward only, is "off": the policy observes and acts as without it).
+        """
         value = getattr(self, name)
         if name == "wind_reference" and value == "reward":
             return "off"
@@ -485,7 +488,8 @@ class EnvConfig:
 
 #: EnvConfig fields that shape only the aircraft's observation (the on-board processing of the
 #: sensors), not the world: the same trial under two settings of these flies the same physics
-#: with the same random numbers.
+#: with the same random numbers (``wind_reference`` shapes the training reward as well; its
+#: "reward" setting counts as "off" in the interface, :meth:`EnvConfig.interface_key`).
 OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
                       "air_data", "air_data_scale", "integral_channels", "integral_tau",
                       "integral_mode", "integral_scale", "obs_squash", "path_integrator",

@@ -448,10 +448,9 @@ class GameCore:
         psi_dot_w = f psi_dot_ref (a straight segment keeps its trim); the rate references
         are the steady-turn kinematics of (phi_w, theta_ref, psi_dot_w); the heading entry
         becomes the ground course error chi_g - chi_ref (with ``course``; else it stays the
-        trim's heading error). In still air on the trim, f = 1 and
-        the error is the trim's. ``err`` is :meth:`_errors`'s (measured with ``noisy``, else
-        true), ``ref`` its reference; the pitch, airspeed, position and specific force entries
-        are unchanged.
+        trim's heading error). In still air on the trim, f = 1 and the error is the trim's.
+        ``err`` is :meth:`_errors`'s (measured with ``noisy``, else true), ``ref`` its
+        reference; the pitch, airspeed, position and specific force entries are unchanged.
         """
         v = self.ground_velocity(state, noisy)
         vg2 = v[:, 0] ** 2 + v[:, 1] ** 2
@@ -652,10 +651,9 @@ class GameCore:
 
     def aircraft_error(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """The raw tracking error (B, 13) the aircraft's observation is made of: with
-        ``env.wind_reference`` bank or full about the wind-corrected reference
-        (``obs["aircraft_error"]``,
-        :meth:`wind_referenced`), else ``obs["tracking_error"]`` (the trim reference, which the
-        adversary and fixed controllers always read).
+        ``env.wind_reference`` "bank" or "full" about the wind-corrected reference
+        (``obs["aircraft_error"]``, :meth:`wind_referenced`), else ``obs["tracking_error"]``
+        (the trim reference, which the adversary and fixed controllers always read).
         """
         return obs["aircraft_error"] if self.wind_observed else obs["tracking_error"]
 

@@ -56,6 +56,11 @@ def test_bad_config_raises_and_part_of_the_interface() -> None:
     assert EnvConfig(wind_reference="reward").interface_differences(EnvConfig()) == []
     assert EnvConfig(wind_reference="bank").interface_differences(
         EnvConfig(wind_reference="reward")) == ["wind_reference"]
+    # an evaluation flies a reward-only policy in a core without the option (same reward
+    # for every controller), a bank / full one through its own interface
+    world = EnvConfig(uncertainty="stochastic")
+    assert world.with_interface_of(EnvConfig(wind_reference="reward")).wind_reference == "off"
+    assert world.with_interface_of(EnvConfig(wind_reference="full")).wind_reference == "full"
 
 
 @pytest.mark.parametrize("s", [30.0, 150.0, 300.0, 600.0])
