@@ -419,20 +419,25 @@ class GameCore:
         reference course, cross-track to its right, down (``GROUND_VELOCITY_NAMES``). With
         ``noisy`` the GPS velocity noise (``disturbances.gps_velocity_std``, NED) is added.
         """
-        v = self.ground_velocity(state, noisy) - self.cfg.airspeed * ref.tangent
+        x = state["x"]
+        v = body_to_ned(x[:, S.EULER], x[:, S.VEL]) - self.cfg.airspeed * ref.tangent
+        if noisy:  # (added after the reference velocity: the shipped runs' rounding)
+            v = v + self._gps_noise(state)
         return _path_frame(v, ref.course)
 
     def ground_velocity(self, state: dict[str, torch.Tensor], noisy: bool) -> torch.Tensor:
         """The GPS ground velocity (B, 3) in NED [m/s]: the inertial velocity (body axes in
-        the state) rotated into NED, with ``noisy`` plus the GPS velocity noise (one draw per
-        step, shared by every use of the measurement).
+        the state) rotated into NED, with ``noisy`` plus the GPS velocity noise (the same draw
+        as :meth:`ground_velocity_error`'s: one measurement per step).
         """
         x = state["x"]
         v = body_to_ned(x[:, S.EULER], x[:, S.VEL])
-        if noisy:
-            v = v + self.gps_velocity_std * rng.normal(state["key"], state["t"], rng.CH_GPS, 3,
-                                                       self.dtype)
-        return v
+        return v + self._gps_noise(state) if noisy else v
+
+    def _gps_noise(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The step's GPS velocity noise (B, 3), NED [m/s]."""
+        return self.gps_velocity_std * rng.normal(state["key"], state["t"], rng.CH_GPS, 3,
+                                                  self.dtype)
 
     def wind_referenced(self, err: torch.Tensor, state: dict[str, torch.Tensor], ref: Any,
                         noisy: bool, course: bool = True) -> torch.Tensor:
