@@ -80,7 +80,7 @@ from cz150_marl.envs.channels import (
     TRACKING_NAMES,
     TRACKING_UNITS,
 )
-from cz150_marl.envs.core import GameCore
+from cz150_marl.envs.core import WIND_REF_MAX_SCALE, WIND_REF_MIN_COS, GameCore
 from cz150_marl.evaluation.trials import Controller
 from cz150_marl.physics import state as S
 from cz150_marl.physics.actuators import command_limits, command_to_pwm
@@ -852,7 +852,8 @@ def _wind_reference(env: Any, g: float) -> dict[str, Any] | None:
         "law": "v_g the GPS ground velocity (NED), V_g^2 = v_N^2 + v_E^2, chi_g = atan2(v_E, "
                "v_N); V_h^2 = V_r^2 (t_N^2 + t_E^2) with t the path's unit tangent; c = "
                "wrap(psi_m - chi_g + chi_ref - psi_ref); f = min(V_g^2 / (V_h^2 max(cos c, "
-               "0.5)), 3); psi_dot_ref = (q_ref sin phi_ref + r_ref cos phi_ref) / cos "
+               f"{WIND_REF_MIN_COS:g})), {WIND_REF_MAX_SCALE:g}); "
+               "psi_dot_ref = (q_ref sin phi_ref + r_ref cos phi_ref) / cos "
                "theta_ref; phi_w = atan(tan phi_ref + (f - 1) V_h psi_dot_ref / g); "
                "psi_dot_w = f psi_dot_ref; (p, q, r)_w = psi_dot_w (-sin theta_ref, sin phi_w "
                "cos theta_ref, cos phi_w cos theta_ref)",

@@ -114,7 +114,9 @@ END_CAUSES = ("nonfinite", "path_error", "airspeed_low", "airspeed_high", "roll"
 
 #: The bound on the wind reference's turn scale f (a 1.7 times faster ground speed; the
 #: tightest turns' 42 deg still-air bank becomes at most 70 deg).
-_WIND_REF_MAX_SCALE = 3.0
+WIND_REF_MAX_SCALE = 3.0
+#: The floor on cos(crab) in the wind reference's turn scale (a crab beyond 60 deg counts as 60).
+WIND_REF_MIN_COS = 0.5
 
 
 def _path_frame(v: torch.Tensor, course: torch.Tensor) -> torch.Tensor:
@@ -463,7 +465,8 @@ class GameCore:
         psi_m = ref.psi + err[:, 6]
         crab = _wrap(psi_m - chi_g + ref.course - ref.psi)
         vh2 = self.cfg.airspeed ** 2 * (ref.tangent[:, 0] ** 2 + ref.tangent[:, 1] ** 2)
-        f = (vg2 / (vh2 * torch.cos(crab).clamp(min=0.5))).clamp(max=_WIND_REF_MAX_SCALE)
+        f = (vg2 / (vh2 * torch.cos(crab).clamp(min=WIND_REF_MIN_COS))
+             ).clamp(max=WIND_REF_MAX_SCALE)
         phi_t, theta_t = ref.state[:, S.ROLL_PITCH].unbind(-1)
         rates_t = ref.state[:, S.RATES]
         psi_dot_t = (rates_t[:, 1] * torch.sin(phi_t) + rates_t[:, 2] * torch.cos(phi_t)
