@@ -138,37 +138,52 @@ def test_measured_values_carry_the_sensor_noise() -> None:
                                .clamp(max=core.cmd_max[3]))
 
 
+def _check_attitude_limiter(option: str, angle: int, channel: int, limit_deg: float,
+                            span_deg: float, seed: int):
+    """The shared part of the bank and pitch limiter tests: ``option`` on (gain 3, limit
+    ``limit_deg``) for 32 envs whose attitude angle ``x[:, angle]`` spans +-``span_deg``. Past
+    the limit in the positive sense the command on ``channel`` is held at or above delta_ref -
+    h + 3 (|angle| - limit), in the negative sense at or below the mirror image; the other
+    channels never change, and inside the limit nothing at all. Returns what the callers'
+    own checks need: the protected core, the state, the reference command, the angle and h."""
+    off = _core()
+    kind = option.removesuffix("_limiter")  # bank / pitch
+    on = _core(**{option: True, f"{kind}_limit_deg": limit_deg, f"{kind}_limit_gain": 3.0})
+    n = 32
+    state = on.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
+    x = state["x"].clone()
+    x[:, angle] = torch.linspace(-math.radians(span_deg), math.radians(span_deg), n, dtype=F64)
+    state["x"] = x
+    ref = on.bank.lookup(state["pattern"], state["s"]).delta_cmd
+    ang = x[:, angle]
+    push = 3.0 * (ang.abs() - math.radians(limit_deg))
+    h = on.action_half[channel]
+    others = [k for k in range(4) if k != channel]
+    gen = torch.Generator().manual_seed(seed)
+    for a in (-torch.ones(n, 4, dtype=F64), torch.ones(n, 4, dtype=F64),
+              2 * torch.rand(n, 4, generator=gen, dtype=F64) - 1):
+        plain, cmd = off.command(state, a), on.command(state, a)
+        torch.testing.assert_close(cmd[:, others], plain[:, others])
+        floor = (ref[:, channel] - h + push).clamp(max=on.cmd_max[channel])
+        ceiling = (ref[:, channel] + h - push).clamp(min=on.cmd_min[channel])
+        pos, neg = ang > 0, ang < 0
+        assert (cmd[pos, channel] >= floor[pos] - 1e-12).all()
+        assert (cmd[neg, channel] <= ceiling[neg] + 1e-12).all()
+        inside = ang.abs() < math.radians(limit_deg)
+        torch.testing.assert_close(cmd[inside, channel], plain[inside, channel])
+    return on, state, ref, ang, h
+
+
 def test_bank_limiter_bounds_the_aileron_in_both_directions() -> None:
     """``env.bank_limiter``: past bank_limit_deg of right bank the aileron is held at or above
     delta_A,ref - h + K (phi_m - limit) (positive aileron rolls left), in left bank at or below
     the mirror image; nothing else changes, and below the limit nothing at all."""
-    off = _core()
-    on = _core(bank_limiter=True, bank_limit_deg=40.0, bank_limit_gain=3.0)
-    n = 32
-    state = on.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
-    x = state["x"].clone()
-    x[:, 6] = torch.linspace(-math.radians(80.0), math.radians(80.0), n, dtype=F64)
-    state["x"] = x
-    ref = on.bank.lookup(state["pattern"], state["s"]).delta_cmd
-    phi = x[:, 6]
-    push = 3.0 * (phi.abs() - math.radians(40.0))
-    h = on.action_half[1]
-    gen = torch.Generator().manual_seed(4)
-    for a in (-torch.ones(n, 4, dtype=F64), torch.ones(n, 4, dtype=F64),
-              2 * torch.rand(n, 4, generator=gen, dtype=F64) - 1):
-        plain, cmd = off.command(state, a), on.command(state, a)
-        torch.testing.assert_close(cmd[:, [0, 2, 3]], plain[:, [0, 2, 3]])
-        floor = (ref[:, 1] - h + push).clamp(max=on.cmd_max[1])
-        ceiling = (ref[:, 1] + h - push).clamp(min=on.cmd_min[1])
-        right, left = phi > 0, phi < 0
-        assert (cmd[right, 1] >= floor[right] - 1e-12).all()
-        assert (cmd[left, 1] <= ceiling[left] + 1e-12).all()
-        inside = phi.abs() < math.radians(40.0)
-        torch.testing.assert_close(cmd[inside, 1], plain[inside, 1])
+    on, state, ref, phi, h = _check_attitude_limiter("bank_limiter", angle=6, channel=1,
+                                                     limit_deg=40.0, span_deg=80.0, seed=4)
     # far past the limit the protection rolls back against a full roll-in command
     steep = phi > math.radians(40.0) + h / 3.0 + 0.05
     assert steep.any()
-    rolled_in = on.command(state, -torch.ones(n, 4, dtype=F64))[:, 1]
+    rolled_in = on.command(state, -torch.ones(len(phi), 4, dtype=F64))[:, 1]
     assert (rolled_in[steep] > ref[steep, 1]).all()
     with pytest.raises(ValueError, match="bank_limit_deg"):
         EnvConfig(bank_limit_deg=90.0)
@@ -220,33 +235,13 @@ def test_pitch_limiter_bounds_the_elevator_in_both_directions() -> None:
     """``env.pitch_limiter``: past pitch_limit_deg nose up the elevator is held at or above
     delta_E,ref - h + K (theta_m - limit) (positive elevator pitches nose down), nose down at
     or below the mirror image; nothing else changes, and inside the limit nothing at all."""
-    off = _core()
-    on = _core(pitch_limiter=True, pitch_limit_deg=30.0, pitch_limit_gain=3.0)
-    n = 32
-    state = on.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
-    x = state["x"].clone()
-    x[:, 7] = torch.linspace(-math.radians(55.0), math.radians(55.0), n, dtype=F64)
-    state["x"] = x
-    ref = on.bank.lookup(state["pattern"], state["s"]).delta_cmd
-    theta = x[:, 7]
-    push = 3.0 * (theta.abs() - math.radians(30.0))
-    h = on.action_half[0]
-    gen = torch.Generator().manual_seed(6)
-    for a in (-torch.ones(n, 4, dtype=F64), torch.ones(n, 4, dtype=F64),
-              2 * torch.rand(n, 4, generator=gen, dtype=F64) - 1):
-        plain, cmd = off.command(state, a), on.command(state, a)
-        torch.testing.assert_close(cmd[:, 1:], plain[:, 1:])
-        floor = (ref[:, 0] - h + push).clamp(max=on.cmd_max[0])
-        ceiling = (ref[:, 0] + h - push).clamp(min=on.cmd_min[0])
-        up, down = theta > 0, theta < 0
-        assert (cmd[up, 0] >= floor[up] - 1e-12).all()
-        assert (cmd[down, 0] <= ceiling[down] + 1e-12).all()
-        inside = theta.abs() < math.radians(30.0)
-        torch.testing.assert_close(cmd[inside, 0], plain[inside, 0])
+    on, state, ref, theta, h = _check_attitude_limiter("pitch_limiter", angle=7, channel=0,
+                                                       limit_deg=30.0, span_deg=55.0, seed=6)
     # far past the limit nose up, a full nose-up command is turned into a nose-down one
     steep = theta > math.radians(30.0) + h / 3.0 + 0.05
     assert steep.any()
-    assert (on.command(state, -torch.ones(n, 4, dtype=F64))[steep, 0] > ref[steep, 0]).all()
+    full_up = -torch.ones(len(theta), 4, dtype=F64)
+    assert (on.command(state, full_up)[steep, 0] > ref[steep, 0]).all()
     with pytest.raises(ValueError, match="pitch_limit_deg"):
         EnvConfig(pitch_limit_deg=60.0)
     with pytest.raises(ValueError, match="pitch_limiter must be"):
