@@ -1,4 +1,11 @@
-"""The compiled core step (the training default, ``train.compile_env``) equals the eager one."""
+"""The compiled core (the training default, ``train.compile_env``) equals the eager one.
+
+Inductor's kernels of the step graph are checked against the eager core, whole episodes, by
+tests/envs/test_aot.py (the same graph, ahead-of-time compiled). Here the step goes through
+dynamo and AOTAutograd only (``backend="aot_eager"``): what ``torch.compile`` adds on top of
+the kernels (the graph capture, its guards, the decompositions) at a tenth of inductor's cold
+compile (about 60 s of one core for this graph, most of it inductor's Python-side lowering).
+The dynamic-batch reset, which no other test compiles, goes through inductor."""
 
 from __future__ import annotations
 
@@ -8,28 +15,32 @@ import torch
 from cz150_marl.envs.config import EnvConfig
 from cz150_marl.envs.core import GameCore
 
-pytestmark = pytest.mark.slow  # compiles (about 1 min each, cold): pytest -m 'not slow' skips
+pytestmark = pytest.mark.slow  # compiles (the reset about 40 s, cold): pytest -m 'not slow' skips
 
 
 @pytest.fixture(autouse=True)
 def _scalar_kernels():
-    """Compile without inductor's SIMD kernels (``cpp.simdlen = 1``): the same graph, lowering
-    and fusion, at under half the cold compile time (the vectorised codegen is most of it: about
-    150 s -> 60 s for the step on this 2-core machine). The vectorised kernels of the same step
-    are what tests/envs/test_aot.py checks against the eager core; inductor's config is part of
-    its cache key, so these kernels never stand in for the training's."""
+    """Compile the reset without inductor's SIMD kernels (``cpp.simdlen = 1``): the same graph,
+    lowering and fusion, at under half the cold compile time (the vectorised codegen was most of
+    it: about 150 s -> 60 s for the step on this 2-core machine). The vectorised kernels are
+    what tests/envs/test_aot.py checks against the eager core; inductor's config is part of its
+    cache key, so these kernels never stand in for the training's."""
     import torch._inductor.config as inductor_config
 
     with inductor_config.patch({"cpp.simdlen": 1}):
         yield
 
 
-def test_compiled_step_matches_eager() -> None:
-    """The training graph (clipped actions). The UIC's unclipped step (``clip_action=False``)
-    is a second graph of the same code with one branch constant flipped; compiling it here too
-    would double the test's cold compile, so it is checked eagerly elsewhere."""
+def test_compiled_step_matches_eager(monkeypatch) -> None:
+    """The training graph (clipped actions), captured by dynamo with static shapes as
+    ``GameCore(compile=True)`` does, run through AOTAutograd (module docstring). The UIC's
+    unclipped step (``clip_action=False``) is a second graph of the same code with one branch
+    constant flipped, checked eagerly elsewhere."""
     cfg = EnvConfig(uncertainty="adversarial")
+    compile_ = torch.compile
+    monkeypatch.setattr(torch, "compile", lambda fn, **kw: compile_(fn, backend="aot_eager", **kw))
     eager, compiled = GameCore(cfg), GameCore(cfg, compile=True)
+    monkeypatch.undo()
     n = 3
     seeds, episodes = torch.arange(n), torch.zeros(n, dtype=torch.long)
     s_e = eager.initial_state(seeds, episodes)
