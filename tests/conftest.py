@@ -60,10 +60,9 @@ def pytest_configure(config):
     os.environ.setdefault("CZ150_TEST_RUN", uuid.uuid4().hex)
 
 
-def _aot_root():
+def _aot_root() -> Path:
     import os
     import tempfile
-    from pathlib import Path
 
     return Path(tempfile.gettempdir()) / f"cz150_aot_test_{os.environ['CZ150_TEST_RUN']}"
 
@@ -129,7 +128,6 @@ def aot_cache_dir():
     root = _aot_root()
     if not (root / "claimed").is_file():
         import tempfile
-        from pathlib import Path
 
         from cz150_marl.envs import aot
         from cz150_marl.envs.core import GameCore
@@ -186,8 +184,6 @@ def compose_conf():
     """``compose_conf(config_name, *overrides)``: the plain, resolved container that Hydra
     composes from ``conf/`` (as ``train.py`` / ``evaluate.py`` would, without the ``hydra``
     node), after :func:`cz150_marl.config_store.register_configs`."""
-    from pathlib import Path
-
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
