@@ -421,8 +421,7 @@ class GameCore:
         reference course, cross-track to its right, down (``GROUND_VELOCITY_NAMES``). With
         ``noisy`` the GPS velocity noise (``disturbances.gps_velocity_std``, NED) is added.
         """
-        x = state["x"]
-        v = body_to_ned(x[:, S.EULER], x[:, S.VEL]) - self.cfg.airspeed * ref.tangent
+        v = self.ground_velocity(state, noisy=False) - self.cfg.airspeed * ref.tangent
         if noisy:  # (added after the reference velocity: the shipped runs' rounding)
             v = v + self._gps_noise(state)
         return _path_frame(v, ref.course)
