@@ -416,6 +416,34 @@ class PathBank:
         kg = self.seg_kg[pattern, nxt]
         return torch.stack((kg[:, 0], kg[:, 1], to_next), dim=-1)
 
+    def blended_state(self, pattern: torch.Tensor, s: torch.Tensor, blend: float
+                      ) -> torch.Tensor:
+        """The segments' trim states (B, 16) blended across each segment boundary.
+
+        Within ``blend / 2`` metres of a boundary the state is the linear blend of the two
+        adjacent segments' trims, half of each at the boundary itself; elsewhere it is
+        :meth:`lookup`'s ``state``. The closed loop's boundary T2 -> S1 (s = length) is
+        blended like the others; s = 0 is not (there is no segment before the first lap's
+        S1). ``blend`` must be positive and at most the shortest segment's length.
+        """
+        length = self.lengths[pattern]
+        s = torch.minimum(torch.clamp(s, min=0.0), 2.0 * length)
+        second, local = self._split_laps(s, length)
+        n_seg = self.seg_starts.shape[1]
+        seg = (local.unsqueeze(-1) >= self.seg_starts[pattern, 1:]).sum(-1)
+        ends = torch.cat((self.seg_starts[pattern, 1:], length.unsqueeze(-1)), dim=-1)
+        since = local - self.seg_starts[pattern].gather(1, seg.unsqueeze(-1)).squeeze(-1)
+        until = ends.gather(1, seg.unsqueeze(-1)).squeeze(-1) - local
+        # weight of the previous / next segment: 1/2 at the boundary, 0 at blend / 2 from it
+        w_prev = (0.5 - since / blend).clamp(min=0.0)
+        w_prev = torch.where((seg == 0) & ~second, torch.zeros_like(w_prev), w_prev)
+        w_next = (0.5 - until / blend).clamp(min=0.0)
+        prev = self.seg_state[pattern, (seg - 1) % n_seg]
+        nxt = self.seg_state[pattern, (seg + 1) % n_seg]
+        own = self.seg_state[pattern, seg]
+        w_prev, w_next = w_prev.unsqueeze(-1), w_next.unsqueeze(-1)
+        return (1.0 - w_prev - w_next) * own + w_prev * prev + w_next * nxt
+
     @staticmethod
     def _split_laps(s: torch.Tensor, length: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(on the second lap (B,) bool, arc length within the lap (B,) in [0, length])."""

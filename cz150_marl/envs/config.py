@@ -68,6 +68,12 @@ class RewardConfig:
             booked in ``tracking_position``; not in the paper (0 there), an option of this
             project aimed at the largest errors, which MaxPE counts (docs/learning.md,
             section 5, "A penalty on the largest path errors").
+        blend_length: arc length [m] over which the reward's rate and attitude references
+            (p, q, r, phi, theta) pass from one segment's trim to the next, linearly and centred
+            on the boundary (:meth:`cz150_marl.paths.PathBank.blended_state`); 0, as the
+            paper, steps them at the boundary. A reward-only option of this project: the
+            observation keeps the paper's stepped reference, so the aircraft interface does not
+            change (docs/learning.md, section 5, "A blended reference in the reward").
         k3: weight of the log control-margin barrier. k4: weight of the command-rate penalty
             (on commands normalised per channel by the half-width of the limit box).
         margin_eps: the 1e-6 inside log(m + eps).
@@ -88,13 +94,14 @@ class RewardConfig:
     k_path: float = 0.0
     k_excess: float = 0.0
     excess_from: float = 4.0
+    blend_length: float = 0.0
     k3: float = 0.05
     k4: float = 0.2
     margin_eps: float = 1e-6
     termination_penalty: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("k_path", "k_excess", "excess_from"):
+        for name in ("k_path", "k_excess", "excess_from", "blend_length"):
             _check_non_negative(f"reward.{name}", getattr(self, name))
 
 

@@ -37,6 +37,7 @@ vehicle moves to s_{k+1}; reward r_k uses the true errors at k+1 and delta_cmd_k
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -217,6 +218,14 @@ class GameCore:
         self.wind_reward = cfg.wind_reference != "off"
         self.wind_observed = cfg.wind_reference in ("bank", "full")
         self._wind_course_observed = cfg.wind_reference == "full"
+        # the blended reference of the reward (env.reward.blend_length; 0: the paper's step)
+        self.reward_blend = float(cfg.reward.blend_length)
+        if self.reward_blend > 0.0:
+            shortest = float((self.bank.seg_starts[:, 1:] - self.bank.seg_starts[:, :-1]).min())
+            shortest = min(shortest, float((self.bank.lengths - self.bank.seg_starts[:, -1]).min()))
+            if self.reward_blend > shortest:
+                raise ValueError(f"env.reward.blend_length must be at most the shortest "
+                                 f"segment ({shortest:.1f} m), got {self.reward_blend!r}")
         # the integrating trim: b += dt / tau (delta_cmd - delta_cmd_ref - b) on its channels
         self.auto_trim = bool(cfg.auto_trim)
         self._trim_gain = torch.tensor(
@@ -485,6 +494,24 @@ class GameCore:
             _wrap(chi_g - ref.course).unsqueeze(-1) if course else err[:, 6:7],
             err[:, 7:],
         ), dim=-1)
+
+    def blended_reference(self, err: torch.Tensor, state: dict[str, torch.Tensor], ref: Any
+                          ) -> tuple[torch.Tensor, Any]:
+        """The tracking error (B, 13) and reference with the rate and roll / pitch references
+        blended across segment boundaries over ``env.reward.blend_length``
+        (:meth:`~cz150_marl.paths.PathBank.blended_state`); ``err`` and ``ref`` are
+        :meth:`_errors`'s at ``state``. The other entries (airspeed, heading, position,
+        specific force) are unchanged.
+        """
+        blended = self.bank.blended_state(state["pattern"], state["s"], self.reward_blend)
+        x_ref = ref.state.clone()
+        x_ref[:, S.RATES] = blended[:, S.RATES]
+        x_ref[:, S.ROLL_PITCH] = blended[:, S.ROLL_PITCH]
+        err = torch.cat((err[:, 0:3] + ref.state[:, S.RATES] - x_ref[:, S.RATES],
+                         err[:, 3:4],
+                         err[:, 4:6] + ref.state[:, S.ROLL_PITCH] - x_ref[:, S.ROLL_PITCH],
+                         err[:, 6:]), dim=-1)
+        return err, dataclasses.replace(ref, state=x_ref)
 
     def air_data(self, state: dict[str, torch.Tensor], noisy: bool) -> torch.Tensor:
         """Angle of attack and sideslip (B, 2) [rad] of the air-relative velocity (steady wind
@@ -880,6 +907,8 @@ class GameCore:
             new["trim_bias"] = self._next_trim_bias(state["trim_bias"], trimmed, ref_cmd)
         # ---- reward on the true errors at k+1 and the command of step k
         err, airspeed, ref_next = self._errors(new, noisy=False)
+        if self.reward_blend:  # paid about the trims blended across segment boundaries
+            err, ref_next = self.blended_reference(err, new, ref_next)
         if self.wind_reward:  # the aircraft is paid for the attitude the wind needs
             err = self.wind_referenced(err, new, ref_next, noisy=False)
         track = self.k1 * torch.exp(-self.k2 * err[:, :10][:, [0, 1, 2, 4, 5, 6, 7, 8, 9]].abs())
