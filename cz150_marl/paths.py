@@ -406,13 +406,9 @@ class PathBank:
         After T2 the next segment is the next lap's S1 (the loop is closed), so the preview
         never runs out, on the second lap included.
         """
-        length = self.lengths[pattern]
-        s = torch.minimum(torch.clamp(s, min=0.0), 2.0 * length)
-        _, local = self._split_laps(s, length)
-        seg = (local.unsqueeze(-1) >= self.seg_starts[pattern, 1:]).sum(-1)
+        _, seg, _, until = self._segment_at(pattern, s)
         nxt = (seg + 1) % self.seg_starts.shape[1]
-        ends = torch.cat((self.seg_starts[pattern, 1:], length.unsqueeze(-1)), dim=-1)
-        to_next = (ends.gather(1, seg.unsqueeze(-1)).squeeze(-1) - local).clamp(min=0.0)
+        to_next = until.clamp(min=0.0)
         kg = self.seg_kg[pattern, nxt]
         return torch.stack((kg[:, 0], kg[:, 1], to_next), dim=-1)
 
@@ -426,14 +422,8 @@ class PathBank:
         blended like the others; s = 0 is not (there is no segment before the first lap's
         S1). ``blend`` must be positive and at most the shortest segment's length.
         """
-        length = self.lengths[pattern]
-        s = torch.minimum(torch.clamp(s, min=0.0), 2.0 * length)
-        second, local = self._split_laps(s, length)
+        second, seg, since, until = self._segment_at(pattern, s)
         n_seg = self.seg_starts.shape[1]
-        seg = (local.unsqueeze(-1) >= self.seg_starts[pattern, 1:]).sum(-1)
-        ends = torch.cat((self.seg_starts[pattern, 1:], length.unsqueeze(-1)), dim=-1)
-        since = local - self.seg_starts[pattern].gather(1, seg.unsqueeze(-1)).squeeze(-1)
-        until = ends.gather(1, seg.unsqueeze(-1)).squeeze(-1) - local
         # weight of the previous / next segment: 1/2 at the boundary, 0 at blend / 2 from it
         w_prev = (0.5 - since / blend).clamp(min=0.0)
         w_prev = torch.where((seg == 0) & ~second, torch.zeros_like(w_prev), w_prev)
@@ -443,6 +433,27 @@ class PathBank:
         own = self.seg_state[pattern, seg]
         w_prev, w_next = w_prev.unsqueeze(-1), w_next.unsqueeze(-1)
         return (1.0 - w_prev - w_next) * own + w_prev * prev + w_next * nxt
+
+    @property
+    def shortest_segment(self) -> float:
+        """The length of the shortest segment of any pattern [m]."""
+        ends = torch.cat((self.seg_starts[:, 1:], self.lengths.unsqueeze(-1)), dim=-1)
+        return float((ends - self.seg_starts).min())
+
+    def _segment_at(self, pattern: torch.Tensor, s: torch.Tensor
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Where arc length s (B,) falls in its lap: (on the second lap (B,) bool, the segment
+        index (B,) long, the arc length since the segment's start and until its end (B,) [m]).
+        """
+        length = self.lengths[pattern]
+        s = torch.minimum(torch.clamp(s, min=0.0), 2.0 * length)
+        second, local = self._split_laps(s, length)
+        starts = self.seg_starts[pattern]
+        seg = (local.unsqueeze(-1) >= starts[:, 1:]).sum(-1)
+        ends = torch.cat((starts[:, 1:], length.unsqueeze(-1)), dim=-1)
+        since = local - starts.gather(1, seg.unsqueeze(-1)).squeeze(-1)
+        until = ends.gather(1, seg.unsqueeze(-1)).squeeze(-1) - local
+        return second, seg, since, until
 
     @staticmethod
     def _split_laps(s: torch.Tensor, length: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -221,8 +221,7 @@ class GameCore:
         # the blended reference of the reward (env.reward.blend_length; 0: the paper's step)
         self.reward_blend = float(cfg.reward.blend_length)
         if self.reward_blend > 0.0:
-            shortest = float((self.bank.seg_starts[:, 1:] - self.bank.seg_starts[:, :-1]).min())
-            shortest = min(shortest, float((self.bank.lengths - self.bank.seg_starts[:, -1]).min()))
+            shortest = self.bank.shortest_segment
             if self.reward_blend > shortest:
                 raise ValueError(f"env.reward.blend_length must be at most the shortest "
                                  f"segment ({shortest:.1f} m), got {self.reward_blend!r}")
