@@ -508,15 +508,18 @@ class Trainer:
 
     def _widened(self, g: str, net: str, state: dict[str, torch.Tensor]
                  ) -> dict[str, torch.Tensor]:
-        """A source network fitted to inputs this run has and the source lacks, all trailing:
-        the air data, the path preview and the oracle channels (``env.air_data``,
+        """A source network fitted to a wider one: inputs this run has and the source lacks,
+        all trailing (the air data, the path preview and the oracle channels, ``env.air_data``,
         ``env.path_preview``, ``env.oracle_delta_c``, the aircraft's last observation
-        channels, in that order: a source without the last one, two or three of them)
-        and, for a privileged critic (``ppo.critic_observation=privileged``), the hidden
-        variables after the observation. The first layer's weights on the new inputs start at
-        zero, so the warm-started network computes what the source did and learns to use them.
-        Only a source that reads the observation without them is widened (a privileged source
-        critic is loaded as it is); any other state dict is returned as it is.
+        channels, in that order: a source without the last one, two or three of them; for a
+        privileged critic, ``ppo.critic_observation=privileged``, the hidden variables after
+        the observation), and hidden layers wider than the source's (``ppo.hidden``, layer by
+        layer at least the source's widths). Every weight from a new input or a new hidden
+        unit starts at zero and the new units' own input weights and biases keep this run's
+        initialisation, so the warm-started network computes what the source did and learns
+        to use the new inputs and units (function-preserving widening). Only a source that
+        reads the observation without the new inputs is widened (a privileged source critic is
+        loaded as it is); any other state dict is returned as it is.
         """
         core = self.env.core
         od = core.obs_dim[g]
@@ -528,12 +531,28 @@ class Trainer:
             source_in.add(od)
         own = (self.actor if net == "actor" else self.critic)[g].state_dict()
         out = dict(state)
+        first = True
         for k, w in state.items():
             want = own.get(k)
-            if (want is not None and w.dim() == 2 and want.dim() == 2
-                    and w.shape[0] == want.shape[0] and want.shape[1] == want_in
-                    and w.shape[1] in source_in and w.shape[1] < want_in):
-                out[k] = torch.cat((w, w.new_zeros(w.shape[0], want_in - w.shape[1])), dim=1)
+            if want is None or want.dim() != w.dim() or w.dim() not in (1, 2):
+                continue
+            if w.dim() == 2:
+                is_first, first = first, False
+                if is_first:
+                    fits = want.shape[1] == want_in and (w.shape[1] in source_in
+                                                          or w.shape[1] == want_in)
+                else:
+                    fits = w.shape[1] <= want.shape[1]
+                if not fits or w.shape[0] > want.shape[0] or w.shape == want.shape:
+                    continue
+                new = want.detach().clone()
+                new[:, w.shape[1]:] = 0.0  # from new inputs / new hidden units
+                new[:w.shape[0], :w.shape[1]] = w
+                out[k] = new
+            elif w.shape[0] < want.shape[0]:  # the bias of a widened layer
+                new = want.detach().clone()
+                new[:w.shape[0]] = w
+                out[k] = new
         return out
 
     def save_policies(self) -> None:

@@ -71,3 +71,35 @@ def test_a_policy_widens_into_the_oracle_channels(tmp_path) -> None:
     obs, extra = torch.rand(5, 1, od) * 2 - 1, torch.rand(5, 1, 6) * 2 - 1
     torch.testing.assert_close(plain.actor["aircraft"].module[0].module(obs),
                                warm.actor["aircraft"].module[0].module(torch.cat((obs, extra), -1)))
+
+
+def test_a_policy_widens_into_wider_hidden_layers(tmp_path) -> None:
+    """``ppo.hidden`` wider than the source's, with or without new trailing inputs: the new
+    units' outgoing weights start at zero, so the warm-started actor and critic compute what
+    the source did; their incoming weights keep this run's initialisation, so they are not
+    dead. A narrower run than the source is refused with a clear error."""
+    import pytest
+
+    source = tmp_path / "source"
+    Trainer(tiny_config(seed=3), source).run()
+    plain = Trainer(tiny_config(seed=3), tmp_path / "probe")
+    plain.load_checkpoint(source / "checkpoints" / "last.pt")
+    od = plain.env.core.obs_dim["aircraft"]
+    for env, new in (({}, 0), ({"path_preview": True}, 3)):
+        warm = Trainer(tiny_config(seed=4, env=env, ppo={"hidden": [96, 80]}),
+                       tmp_path / f"warm{new}")
+        assert warm.init_weights(str(source)) == ["aircraft"]
+        obs = torch.rand(5, 1, od) * 2 - 1
+        x = torch.cat((obs, torch.rand(5, 1, new) * 2 - 1), -1)
+        torch.testing.assert_close(plain.actor["aircraft"].module[0].module(obs),
+                                   warm.actor["aircraft"].module[0].module(x))
+        torch.testing.assert_close(plain.critic["aircraft"].module(obs),
+                                   warm.critic["aircraft"].module(x), atol=1e-6, rtol=0)
+        first = warm.actor["aircraft"].module[0].module.mean[0].weight
+        assert first.shape == (96, od + new)
+        assert first[64:, :od].abs().sum() > 0  # the new units read the old inputs
+        assert first[:, od:].abs().sum() == 0  # nothing reads the new inputs yet
+        assert warm.actor["aircraft"].module[0].module.mean[2].weight[:, 64:].abs().sum() == 0
+    narrow = Trainer(tiny_config(seed=4, ppo={"hidden": [32, 32]}), tmp_path / "narrow")
+    with pytest.raises(ValueError, match="ppo.hidden"):
+        narrow.init_weights(str(source))
