@@ -25,7 +25,8 @@ from cz150_marl.paths import GAMMA_REF, K_REF
 from cz150_marl.uncertainty import MODES
 
 __all__ = ["RewardConfig", "TerminationConfig", "InitialOffsetConfig", "EnvConfig",
-           "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "WIND_REFERENCES", "env_config_from_dict"]
+           "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "ANTICIPATION_FIELDS", "WIND_REFERENCES",
+           "env_config_from_dict"]
 
 #: Settings of ``env.wind_reference``: where the wind-corrected attitude reference applies.
 WIND_REFERENCES = ("off", "reward", "bank", "full")
@@ -226,6 +227,17 @@ class EnvConfig:
             observation's heading entry becomes the ground course error too. The adversary
             and fixed controllers keep the trim reference (docs/modelling.md,
             "Observations"; docs/learning.md, section 5).
+        turn_lead: turn anticipation in the flight computer [m] (0, off, by default, as the
+            paper): the segment trims the aircraft flies by (its observation's rate, roll,
+            pitch and specific-force references, delta_cmd_ref in its observation and in the
+            action map, the envelope protection's and the integrating trim's centre, kappa
+            and gamma) are the trims ``turn_lead`` metres of arc length ahead of the virtual
+            vehicle, so each segment's trim is switched in that far before its start, like a
+            flight management system's fly-by turn; the geometric references (position,
+            heading, course) stay at the virtual vehicle. The adversary's observation, the
+            reported ``tracking_error``, the reward and the termination keep the reference
+            at s. At most the shortest segment (docs/modelling.md, "Observations";
+            docs/learning.md, section 5, "Turn anticipation").
         path_preview: the aircraft also observes the flight plan's next segment (off by
             default, as the paper): its kappa / 0.02 and gamma / 0.21 and the arc length to
             its start divided by ``preview_scale`` [m], channels ``next_kappa``,
@@ -303,6 +315,7 @@ class EnvConfig:
     pitch_limit_deg: float = 40.0
     pitch_limit_gain: float = 4.0
     wind_reference: str = "off"
+    turn_lead: float = 0.0
     path_preview: bool = False
     preview_scale: float = PREVIEW_SCALE
     oracle_delta_c: bool = False
@@ -359,6 +372,10 @@ class EnvConfig:
         _check_bool("speed_protection", self.speed_protection)
         _check_positive("protect_airspeed", self.protect_airspeed)
         _check_positive("protect_airspeed_gain", self.protect_airspeed_gain)
+        if not (isinstance(self.turn_lead, (int, float)) and not isinstance(self.turn_lead, bool)
+                and math.isfinite(self.turn_lead) and self.turn_lead >= 0.0):
+            raise ValueError(f"env.turn_lead must be a finite arc length >= 0 [m], "
+                             f"got {self.turn_lead!r}")
         _check_bool("path_preview", self.path_preview)
         _check_positive("preview_scale", self.preview_scale)
         _check_bool("oracle_delta_c", self.oracle_delta_c)
@@ -501,9 +518,12 @@ OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
                       "air_data", "air_data_scale", "integral_channels", "integral_tau",
                       "integral_mode", "integral_scale", "obs_squash", "path_integrator",
                       "path_integral_gain", "path_integral_limit", "path_preview",
-                      "preview_scale", "oracle_delta_c", "wind_reference")
+                      "preview_scale", "oracle_delta_c", "wind_reference", "turn_lead")
 #: The path-error integrator's settings (a part of the observation's on-board processing).
 INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_limit")
+#: The turn anticipation's setting (which segment trims the aircraft's observation and action
+#: map read).
+ANTICIPATION_FIELDS = ("turn_lead",)
 #: The aircraft policy's whole interface: its observation and the action-to-command map
 #: (``action_half_range``). Like the observation, the map changes no random number: a trial
 #: flies the same world under any setting of these.

@@ -69,7 +69,7 @@ from cz150_marl.envs.channels import (
     aircraft_obs_names,
 )
 from cz150_marl.envs.config import EnvConfig
-from cz150_marl.paths import PathBank, default_patterns
+from cz150_marl.paths import PathBank, PathLookup, default_patterns
 from cz150_marl.physics import command_limits, loads, rk4_step
 from cz150_marl.physics import state as S
 from cz150_marl.physics.airdata import air_data as _air_data
@@ -225,6 +225,12 @@ class GameCore:
             if self.reward_blend > shortest:
                 raise ValueError(f"env.reward.blend_length must be at most the shortest "
                                  f"segment ({shortest:.1f} m), got {self.reward_blend!r}")
+        # turn anticipation (env.turn_lead): the aircraft flies by the segment trims this far
+        # ahead of the virtual vehicle
+        self.turn_lead = float(cfg.turn_lead)
+        if self.turn_lead > self.bank.shortest_segment:
+            raise ValueError(f"env.turn_lead must be at most the shortest segment "
+                             f"({self.bank.shortest_segment:.1f} m), got {self.turn_lead!r}")
         # the integrating trim: b += dt / tau (delta_cmd - delta_cmd_ref - b) on its channels
         self.auto_trim = bool(cfg.auto_trim)
         self._trim_gain = torch.tensor(
@@ -564,6 +570,35 @@ class GameCore:
             return z / (1.0 + z.abs())
         return z.clamp(-1.0, 1.0)
 
+    def guidance_reference(self, pattern: torch.Tensor, s: torch.Tensor, ref: Any = None
+                           ) -> PathLookup:
+        """The reference the aircraft flies by: with ``env.turn_lead`` the reference at s
+        (``ref``, looked up when None) with the segment trims (``segment``, ``state``,
+        ``delta_cmd``, ``f_b``, ``kappa``, ``gamma``) of arc length s + turn_lead, so each
+        segment's trim is switched in turn_lead metres before its start; its geometric
+        entries (position, heading, course, tangent) stay at s. Without it, ``ref`` itself.
+        """
+        if ref is None:
+            ref = self.bank.lookup(pattern, s)
+        if not self.turn_lead:
+            return ref
+        ahead = self.bank.lookup(pattern, s + self.turn_lead)
+        return PathLookup(position=ref.position, psi=ref.psi, course=ref.course,
+                          tangent=ref.tangent, segment=ahead.segment, state=ahead.state,
+                          delta_cmd=ahead.delta_cmd, f_b=ahead.f_b, kappa=ahead.kappa,
+                          gamma=ahead.gamma)
+
+    def _anticipated(self, err: torch.Tensor, ref: Any, guide: Any) -> torch.Tensor:
+        """The tracking error ``err`` (B, 13), taken about ``ref``, re-taken about the trims of
+        ``guide`` (:meth:`guidance_reference`): its rate, roll, pitch and specific-force
+        entries; airspeed, heading and position entries are unchanged (exactly ``err``
+        where both references share a segment).
+        """
+        z = err.new_zeros(err.shape[0], 1)
+        return err + torch.cat((ref.state[:, S.RATES] - guide.state[:, S.RATES], z,
+                                ref.state[:, S.ROLL_PITCH] - guide.state[:, S.ROLL_PITCH],
+                                z, z, z, z, ref.f_b - guide.f_b), dim=-1)
+
     def guidance_error(self, err: torch.Tensor, source: dict[str, torch.Tensor]
                        ) -> torch.Tensor:
         """The tracking error (B, 13) as the aircraft's policy reads it: with
@@ -607,23 +642,26 @@ class GameCore:
         """
         err, _, ref = self._errors(state, noisy=True)
         e = self.scaled_errors(err)
-        own = (self.wind_referenced(err, state, ref, noisy=True,
-                                    course=self._wind_course_observed)
-               if self.wind_observed else err)
+        guide = self.guidance_reference(state["pattern"], state["s"], ref)
+        own = self._anticipated(err, ref, guide) if self.turn_lead else err
+        if self.wind_observed:
+            own = self.wind_referenced(own, state, guide, noisy=True,
+                                       course=self._wind_course_observed)
         g = self.guidance_error(own, state)
-        e_air = self.scaled_errors(g) if (self.path_integrator or self.wind_observed) else e
+        e_air = (self.scaled_errors(g) if (self.path_integrator or self.wind_observed
+                                           or self.turn_lead) else e)
         cmd_prev = state["cmd_prev"]
-        margin = self.margin(cmd_prev, ref.delta_cmd)
+        margin = self.margin(cmd_prev, guide.delta_cmd)
         parts = [
             e_air,
-            (ref.delta_cmd - self.cmd_mid) / self.cmd_half,
+            (guide.delta_cmd - self.cmd_mid) / self.cmd_half,
             (cmd_prev - self.cmd_mid) / self.cmd_half,
             margin,
-            (ref.kappa / KAPPA_SCALE).unsqueeze(-1),
-            (ref.gamma / GAMMA_SCALE).unsqueeze(-1),
+            (guide.kappa / KAPPA_SCALE).unsqueeze(-1),
+            (guide.gamma / GAMMA_SCALE).unsqueeze(-1),
         ]
         extra = {}
-        if self.wind_observed:
+        if self.wind_observed or self.turn_lead:
             extra["aircraft_error"] = own
         if self.path_integrator:
             extra["path_bias"] = state["path_bias"]
@@ -652,9 +690,9 @@ class GameCore:
             "adversary": torch.nan_to_num(obs_adv, 0.0).clamp(-1.0, 1.0),
             "path_error": true_pos_err.norm(dim=-1),
             "tracking_error": err,
-            "cmd_ref": ref.delta_cmd,
-            "kappa": ref.kappa,
-            "gamma": ref.gamma,
+            "cmd_ref": guide.delta_cmd,
+            "kappa": guide.kappa,
+            "gamma": guide.gamma,
             **extra,
         }
 
@@ -685,10 +723,12 @@ class GameCore:
     def aircraft_error(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """The raw tracking error (B, 13) the aircraft's observation is made of: with
         ``env.wind_reference`` "bank" or "full" about the wind-corrected reference
-        (``obs["aircraft_error"]``, :meth:`wind_referenced`), else ``obs["tracking_error"]``
-        (the trim reference, which the adversary and fixed controllers always read).
+        (``obs["aircraft_error"]``, :meth:`wind_referenced`), with ``env.turn_lead`` about the
+        trims ahead (:meth:`guidance_reference`), else ``obs["tracking_error"]`` (the trim
+        reference at s, which the adversary and fixed controllers always read).
         """
-        return obs["aircraft_error"] if self.wind_observed else obs["tracking_error"]
+        return (obs["aircraft_error"] if (self.wind_observed or self.turn_lead)
+                else obs["tracking_error"])
 
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:
         """The step-info entries with neutral values (what reset reports)."""
@@ -713,7 +753,7 @@ class GameCore:
         command limits only, as in the authors' simulation (docs/uic.md,
         "Plants, synthesis, shipped set, policy").
         """
-        ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
+        ref_cmd = self.guidance_reference(state["pattern"], state["s"]).delta_cmd
         cmd = self._limited_command(ref_cmd, action, clip_action)
         return self._protected(state, self._trimmed(state, cmd), ref_cmd) if protect else cmd
 
@@ -871,7 +911,7 @@ class GameCore:
         """
         dt = self.cfg.dt
         x = state["x"]
-        ref_cmd = self.bank.lookup(state["pattern"], state["s"]).delta_cmd
+        ref_cmd = self.guidance_reference(state["pattern"], state["s"]).delta_cmd
         trimmed = self._trimmed(state, self._limited_command(ref_cmd, aircraft_action,
                                                               clip_action))
         cmd = self._protected(state, trimmed, ref_cmd)
