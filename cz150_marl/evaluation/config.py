@@ -94,6 +94,9 @@ class EvalConfig:
         auto_trim: the same choice for the integrating trim (``env.auto_trim``,
             ``env.auto_trim_tau``, ``env.auto_trim_channels``): ``trained`` (default) or
             ``env``; such controllers are labelled ``+ trim`` in the tables.
+        anticipation: the same choice for the turn anticipation (``env.turn_lead``):
+            ``trained`` (default) or ``env``; such controllers are labelled ``+ turn lead`` in
+            the tables.
         adversary, example: nested configs. env, aircraft: evaluation environment.
 
     """
@@ -114,6 +117,7 @@ class EvalConfig:
     protection: str = "trained"
     integrator: str = "trained"
     auto_trim: str = "trained"
+    anticipation: str = "trained"
     adversary: AdversaryConfig = field(default_factory=AdversaryConfig)
     example: ExampleConfig = field(default_factory=ExampleConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -137,12 +141,10 @@ class EvalConfig:
             raise ValueError("nothing to evaluate: give runs=[...] and/or baselines=[...]")
         if len(self.example.pattern) != 2:
             raise ValueError("example.pattern must be [kappa, gamma]")
-        if self.protection not in ("trained", "env"):
-            raise ValueError(f"protection must be 'trained' or 'env', got {self.protection!r}")
-        if self.integrator not in ("trained", "env"):
-            raise ValueError(f"integrator must be 'trained' or 'env', got {self.integrator!r}")
-        if self.auto_trim not in ("trained", "env"):
-            raise ValueError(f"auto_trim must be 'trained' or 'env', got {self.auto_trim!r}")
+        for key in ("protection", "integrator", "auto_trim", "anticipation"):
+            if getattr(self, key) not in ("trained", "env"):
+                raise ValueError(f"{key} must be 'trained' or 'env', "
+                                 f"got {getattr(self, key)!r}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
 

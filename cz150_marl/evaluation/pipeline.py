@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from cz150_marl.envs.config import (
+    ANTICIPATION_FIELDS,
     AUTO_TRIM_FIELDS,
     INTEGRATOR_FIELDS,
     INTERFACE_FIELDS,
@@ -82,21 +83,30 @@ def _env_diff(a: Any, b: Any) -> list[str]:
     return sorted(k for k in da if k not in skip and da[k] != db.get(k))
 
 
+#: The flight-computer layers a trained policy may fly with the evaluation env's settings of
+#: instead of its own: (EvalConfig choice, the EnvConfig fields it takes, the tables' tag,
+#: whether the evaluation env has the layer on).
+_FLIGHT_COMPUTER = (
+    ("protection", PROTECTION_FIELDS, "protection", lambda env: env.protected),
+    ("integrator", INTEGRATOR_FIELDS, "integrator", lambda env: env.path_integrator),
+    ("auto_trim", AUTO_TRIM_FIELDS, "trim", lambda env: env.auto_trim),
+    ("anticipation", ANTICIPATION_FIELDS, "turn lead", lambda env: env.turn_lead > 0),
+)
+
+
 def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
     """The evaluation env with the aircraft interface controller c was trained with (with
     ``protection=env`` the evaluation env's envelope protection instead of its own, with
-    ``integrator=env`` its path-error integrator, with ``auto_trim=env`` its integrating trim).
+    ``integrator=env`` its path-error integrator, with ``auto_trim=env`` its integrating trim,
+    with ``anticipation=env`` its turn lead).
     """
     trained = c.info.get("env") if c.kind == "rl" else None
     if trained is None:
         return cfg.env
     env = cfg.env.with_interface_of(trained)
-    if cfg.protection == "env":
-        env = env.replace(**{f: getattr(cfg.env, f) for f in PROTECTION_FIELDS})
-    if cfg.integrator == "env":
-        env = env.replace(**{f: getattr(cfg.env, f) for f in INTEGRATOR_FIELDS})
-    if cfg.auto_trim == "env":
-        env = env.replace(**{f: getattr(cfg.env, f) for f in AUTO_TRIM_FIELDS})
+    for choice, fields, _, _ in _FLIGHT_COMPUTER:
+        if getattr(cfg, choice) == "env":
+            env = env.replace(**{f: getattr(cfg.env, f) for f in fields})
     return env
 
 
@@ -143,18 +153,11 @@ def collect_controllers(cfg: EvalConfig, device: torch.device
                          "adversarial condition uses an adversary trained against UIC) skipped")
             continue
         c = controller_from_run(r, cfg.checkpoint, device)
-        if cfg.protection == "env" and any(getattr(c.info["env"], f) != getattr(cfg.env, f)
-                                           for f in PROTECTION_FIELDS):
-            tag = "+ protection" if cfg.env.protected else "without protection"
-            c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
-        if cfg.integrator == "env" and any(getattr(c.info["env"], f) != getattr(cfg.env, f)
-                                           for f in INTEGRATOR_FIELDS):
-            tag = "+ integrator" if cfg.env.path_integrator else "without integrator"
-            c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
-        if cfg.auto_trim == "env" and any(getattr(c.info["env"], f) != getattr(cfg.env, f)
-                                          for f in AUTO_TRIM_FIELDS):
-            tag = "+ trim" if cfg.env.auto_trim else "without trim"
-            c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
+        for choice, fields, layer, on in _FLIGHT_COMPUTER:  # label what the evaluation changed
+            if getattr(cfg, choice) == "env" and any(
+                    getattr(c.info["env"], f) != getattr(cfg.env, f) for f in fields):
+                tag = f"+ {layer}" if on(cfg.env) else f"without {layer}"
+                c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
         diff = _env_diff(c.info["env"], cfg.env)
         if diff:
             notes.append(f"{r}: trained with env settings {diff} differing from the "

@@ -41,12 +41,13 @@ def test_protection_value_is_checked() -> None:
 @pytest.mark.parametrize(("option", "env", "tag"), [
     ("integrator", {"path_integrator": True, "path_integral_gain": 2.0}, "+ integrator"),
     ("auto_trim", {"auto_trim": True, "auto_trim_tau": 0.5}, "+ trim"),
+    ("anticipation", {"turn_lead": 99.0}, "+ turn lead"),  # within 1 m of a tight turn
 ])
 def test_layer_from_the_env_is_flown_and_labelled(smoke_run, tmp_path, option, env,
                                                   tag) -> None:
-    """``integrator=env`` / ``auto_trim=env``: the evaluation env's path-error integrator or
-    integrating trim for every trained policy (the smoke run trained without either),
-    labelled; the same trials, other commands."""
+    """``integrator=env`` / ``auto_trim=env`` / ``anticipation=env``: the evaluation env's
+    path-error integrator, integrating trim or turn lead for every trained policy (the smoke
+    run trained without any), labelled; the same trials, other commands."""
     _, own = _rows(smoke_run, tmp_path / "trained", env=env)
     record, rows = _rows(smoke_run, tmp_path / "env", env=env, **{option: "env"})
     assert not own[0]["controller"].endswith(tag)
@@ -56,7 +57,7 @@ def test_layer_from_the_env_is_flown_and_labelled(smoke_run, tmp_path, option, e
     assert [r["effort"] for r in own] != [r["effort"] for r in rows]
 
 
-@pytest.mark.parametrize("option", ["integrator", "auto_trim"])
+@pytest.mark.parametrize("option", ["integrator", "auto_trim", "anticipation"])
 def test_layer_value_is_checked(option) -> None:
     with pytest.raises(ValueError, match=f"{option} must be"):
         eval_config_from_dict({"baselines": ["zero"], option: "on"})
