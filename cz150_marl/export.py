@@ -777,6 +777,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         if cfg.env.integral_channels else None,
         "envelope_protection": _envelope_protection(cfg.env),
         "path_integrator": _path_integrator(cfg.env),
+        "turn_lead": _turn_lead(cfg.env),
         "wind_reference": _wind_reference(cfg.env, core.params.g),
         "auto_trim": _auto_trim(cfg.env),
         "trim_table": {
@@ -876,6 +877,22 @@ def _path_integrator(env: Any) -> dict[str, Any] | None:
                "-limit, limit), e the measured (unbiased) cross-track and down errors [m]",
         "dt_s": env.dt, "gain_per_s": env.path_integral_gain,
         "limit_m": env.path_integral_limit,
+    }
+
+
+def _turn_lead(env: Any) -> dict[str, Any] | None:
+    """Which segment's trim the flight computer feeds the graph (``env.turn_lead``;
+    docs/modelling.md, "Observations"), or None without the turn anticipation.
+    """
+    if not env.turn_lead:
+        return None
+    return {
+        "applied": "before the graph, by the flight computer: the inputs taken from the "
+                   "segment's trim (the reference rates, roll, pitch and f_b inside the error "
+                   "channels, delta_cmd_ref, margin, kappa, gamma) are those of the segment at "
+                   "arc length s_k + lead_m, so each trim is switched in lead_m metres before "
+                   "its segment starts; the position and heading errors stay at s_k",
+        "lead_m": env.turn_lead,
     }
 
 

@@ -24,13 +24,13 @@ DEPLOY_REASON = "the 'deploy' extra is not installed: pip install 'cz150-marl[de
 #: The smoke run observes what the quick recipe observes (the 30 default channels, then the
 #: filtered errors, softsign-squashed), the air data and the path preview after them, so the
 #: export is checked on the largest layout, with the envelope protection, the path
-#: integrator and the integrating trim on (their laws go in the sidecar).
+#: integrator, the integrating trim and the turn anticipation on (their laws go in the sidecar).
 CHANNELS = ("V_r", "cross", "down")
 RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0,2.0,2.0]",
               "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
               "env.speed_protection=true", "env.path_integrator=true", "env.path_preview=true",
               "env.auto_trim=true", "env.auto_trim_channels=[dA,dR]", "env.bank_limiter=true",
-              "env.pitch_limiter=true", "env.wind_reference=full")
+              "env.pitch_limiter=true", "env.wind_reference=full", "env.turn_lead=8.0")
 
 
 def _need_deploy() -> None:
@@ -194,6 +194,7 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert "chi_g" in wind["law"] and wind["g_m_s2"] == pytest.approx(9.81)
     assert "ground course error" in side["input"]["channels"][6]["description"]
     assert "wind-corrected" in side["input"]["channels"][4]["description"]
+    assert side["turn_lead"]["lead_m"] == 8.0 and "s_k + lead_m" in side["turn_lead"]["applied"]
     trim = side["auto_trim"]
     assert trim["channels"] == ["dA", "dR"] and trim["tau_s"] == 5.0
     assert set(trim["limit"]) == {"dA", "dR"} and "b_(k+1)" in trim["law"]
