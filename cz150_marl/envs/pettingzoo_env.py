@@ -126,10 +126,10 @@ class Cz150ParallelEnv(ParallelEnv):
     ``path_integrator=True`` (off by default) adds the integrator's bias b to channels 8 and
     9 (b_k+1 = clip(b_k + dt ``path_integral_gain`` e_k+1, +-``path_integral_limit``) on the
     measured cross-track and down errors; the adversary's channels stay unbiased).
-    ``turn_lead=L`` (metres, 0 by default) takes the segment trims in channels 0-2, 4-5 and
-    10-26 (the rate, roll, pitch and specific-force references, delta_cmd_ref, the margin,
-    kappa, gamma), and the action map's delta_cmd_ref, L metres of arc length ahead of the
-    virtual vehicle: each trim is switched in L metres before its segment (turn
+    ``turn_lead=L`` (metres, 0 by default) takes the segment trims in channels 0-2, 4-5,
+    10-16 and 21-26 (the rate, roll, pitch and specific-force references, delta_cmd_ref, the
+    margin, kappa, gamma), and the action map's delta_cmd_ref, L metres of arc length ahead
+    of the virtual vehicle: each trim is switched in L metres before its segment (turn
     anticipation); the heading and position channels and the adversary's stay at s.
     ``path_preview=True`` (off by default) appends three last channels, after the air data:
     the flight plan's next segment, ``next_kappa`` [1/m] (scale 0.02), ``next_gamma`` [rad]
