@@ -28,11 +28,13 @@ trim_bias       (B, 4)       only with ``env.auto_trim``: the integrating trim's
 ==============  ===========  ===================================================================
 
 Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
-(a_k clipped to [-1, 1] first unless ``clip_action=False``, the UIC's command-limits-only case) is
-queued, the delayed command is applied; Delta_C_k = the action b_k mapped onto the feasible
-interval after Delta_C_{k-1} (:mod:`cz150_marl.uncertainty`; Delta_C_0 is drawn at reset); the state
-is integrated by RK4 with wind + gust_k + Delta_C_k held; the Dryden filter advances; the virtual
-vehicle moves to s_{k+1}; reward r_k uses the true errors at k+1 and delta_cmd_k.
+(a_k clipped to [-1, 1] first unless ``clip_action=False``, the UIC's command-limits-only case;
+with ``env.turn_lead`` delta_cmd_ref is the trim at s_k + turn_lead,
+:meth:`GameCore.guidance_reference`) is queued, the delayed command is applied; Delta_C_k =
+the action b_k mapped onto the feasible interval after Delta_C_{k-1}
+(:mod:`cz150_marl.uncertainty`; Delta_C_0 is drawn at reset); the state is integrated by RK4
+with wind + gust_k + Delta_C_k held; the Dryden filter advances; the virtual vehicle moves to
+s_{k+1}; reward r_k uses the true errors at k+1 and delta_cmd_k.
 """
 
 from __future__ import annotations
