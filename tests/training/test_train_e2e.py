@@ -133,10 +133,20 @@ def test_slurm_launcher_config_with_submitit_local(tmp_path: Path) -> None:
     ("train.mode=bogus", "train.mode"),
     ("ppo.n_steps=0", "ppo.n_steps"),
 ])
-def test_invalid_config_names_the_key(tmp_path: Path, override: str, key: str) -> None:
-    proc = run_train("experiment=smoke", override, f"hydra.run.dir={tmp_path}", check=False)
+def test_invalid_config_names_the_key(compose_conf, override: str, key: str) -> None:
+    """The config train.py composes fails its one conversion with an error naming the key."""
+    from cz150_marl.training.config import run_config_from_dict
+
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        run_config_from_dict(compose_conf("config", "experiment=smoke", override))
+
+
+def test_invalid_config_fails_train_py_naming_the_key(tmp_path: Path) -> None:
+    """The same through the CLI: train.py exits non-zero and prints the key."""
+    proc = run_train("experiment=smoke", "train.mode=bogus", f"hydra.run.dir={tmp_path}",
+                     check=False)
     assert proc.returncode != 0
-    assert key in proc.stderr + proc.stdout
+    assert "train.mode" in proc.stderr + proc.stdout
 
 
 def test_learning_curve_columns_and_figure(smoke_run: Path, tmp_path: Path) -> None:
