@@ -590,6 +590,13 @@ class GameCore:
                           delta_cmd=ahead.delta_cmd, f_b=ahead.f_b, kappa=ahead.kappa,
                           gamma=ahead.gamma)
 
+    def delta_cmd_ref(self, pattern: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+        """delta_cmd_ref (B, 4), the trim command the action map is centred on: the segment's
+        at s, with ``env.turn_lead`` at s + turn_lead (:meth:`guidance_reference`'s, without
+        looking up the geometric reference the command does not need).
+        """
+        return self.bank.lookup(pattern, s + self.turn_lead).delta_cmd
+
     def _anticipated(self, err: torch.Tensor, ref: Any, guide: Any) -> torch.Tensor:
         """The tracking error ``err`` (B, 13), taken about ``ref``, re-taken about the trims of
         ``guide`` (:meth:`guidance_reference`): its rate, roll, pitch and specific-force
@@ -755,7 +762,7 @@ class GameCore:
         command limits only, as in the authors' simulation (docs/uic.md,
         "Plants, synthesis, shipped set, policy").
         """
-        ref_cmd = self.guidance_reference(state["pattern"], state["s"]).delta_cmd
+        ref_cmd = self.delta_cmd_ref(state["pattern"], state["s"])
         cmd = self._limited_command(ref_cmd, action, clip_action)
         return self._protected(state, self._trimmed(state, cmd), ref_cmd) if protect else cmd
 
@@ -913,7 +920,7 @@ class GameCore:
         """
         dt = self.cfg.dt
         x = state["x"]
-        ref_cmd = self.guidance_reference(state["pattern"], state["s"]).delta_cmd
+        ref_cmd = self.delta_cmd_ref(state["pattern"], state["s"])
         trimmed = self._trimmed(state, self._limited_command(ref_cmd, aircraft_action,
                                                               clip_action))
         cmd = self._protected(state, trimmed, ref_cmd)
