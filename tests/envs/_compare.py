@@ -1,4 +1,6 @@
-"""Shared check: the PettingZoo env and env 0 of the native TorchRL env observe the same."""
+"""Shared helpers of the env tests: the PettingZoo env and env 0 of the native TorchRL env
+observe the same (:func:`aircraft_observations_match`); a state placed on the reference path
+(:func:`state_on_path`)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,21 @@ import torch
 
 from cz150_marl.envs.pettingzoo_env import parallel_env
 from cz150_marl.envs.torchrl_env import make_torchrl_env
+from cz150_marl.physics import state as S
+
+
+def state_on_path(core, s: torch.Tensor, offset: float = 0.0) -> dict[str, torch.Tensor]:
+    """Every pattern's fresh state of ``core`` moved onto its reference point at arc length s
+    (P,), heading along the path, its position shifted by ``offset`` metres on every axis."""
+    n = core.n_patterns
+    state, _ = core.fresh(torch.arange(n), torch.zeros(n, dtype=torch.long), torch.arange(n))
+    state = dict(state)
+    ref = core.bank.lookup(state["pattern"], s)
+    x = state["x"].clone()
+    x[:, S.POS] = ref.position + offset
+    x[:, S.EULER.stop - 1] = ref.psi
+    state["x"], state["s"] = x, s.clone()
+    return state
 
 
 def aircraft_observations_match(options: dict, seed: int, action: float, max_steps: int,

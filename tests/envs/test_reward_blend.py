@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import pytest
 import torch
+from _compare import state_on_path
 
 from cz150_marl.envs import EnvConfig, GameCore
 from cz150_marl.envs.config import RewardConfig
 from cz150_marl.paths import PathBank
-from cz150_marl.physics import state as S
 
 BLEND = 30.0
 
@@ -63,19 +63,6 @@ def test_bad_blend_raises_and_the_interface_is_unchanged() -> None:
     assert blended.interface_key() == EnvConfig().interface_key()
 
 
-def _near(core: GameCore, s: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Every pattern's fresh state moved onto its reference point at arc length s (P,)."""
-    n = core.n_patterns
-    state, _ = core.fresh(torch.arange(n), torch.zeros(n, dtype=torch.long), torch.arange(n))
-    state = dict(state)
-    ref = core.bank.lookup(state["pattern"], s)
-    x = state["x"].clone()
-    x[:, S.POS] = ref.position
-    x[:, S.EULER.stop - 1] = ref.psi
-    state["x"], state["s"] = x, s.clone()
-    return state
-
-
 def test_reward_pays_the_blended_reference_and_the_observation_keeps_the_step() -> None:
     opts = dict(uncertainty="stochastic", dtype="float64")
     on = GameCore(EnvConfig(reward=RewardConfig(blend_length=BLEND), **opts))
@@ -83,7 +70,7 @@ def test_reward_pays_the_blended_reference_and_the_observation_keeps_the_step() 
     a = torch.full((on.n_patterns, 4), 0.05, dtype=torch.float64)
     rc = on.cfg.reward
     # just before the S1 -> T1 boundary: the attitude and rate terms pay about the blend
-    state = _near(on, on.bank.seg_starts[:, 1] - 3.0)
+    state = state_on_path(on, on.bank.seg_starts[:, 1] - 3.0)
     new, out_on = on.step(state, a)
     new_off, out_off = off.step(state, a)
     err, _, ref = on._errors(new, noisy=False)
@@ -101,7 +88,7 @@ def test_reward_pays_the_blended_reference_and_the_observation_keeps_the_step() 
     torch.testing.assert_close(new["x"], new_off["x"])
     torch.testing.assert_close(out_on["aircraft"], out_off["aircraft"])
     # in the middle of a segment the reward is the paper's
-    state = _near(on, on.bank.seg_starts[:, 1] + 60.0)
+    state = state_on_path(on, on.bank.seg_starts[:, 1] + 60.0)
     _, out_on = on.step(state, a)
     _, out_off = off.step(state, a)
     torch.testing.assert_close(out_on["reward"], out_off["reward"])

@@ -7,31 +7,20 @@ from __future__ import annotations
 
 import pytest
 import torch
+from _compare import state_on_path
 
 from cz150_marl.envs import EnvConfig, GameCore
 from cz150_marl.envs.channels import KAPPA_SCALE, TRACKING_NAMES
 from cz150_marl.physics import state as S
 
 LEAD = 8.0
+OFF = 1.5  # off the path, so the position errors are not zero
 OPTS = dict(uncertainty="stochastic", dtype="float64", path_integrator=True, auto_trim=True)
 
 
 @pytest.fixture(scope="module")
 def cores() -> tuple[GameCore, GameCore]:
     return GameCore(EnvConfig(turn_lead=LEAD, **OPTS)), GameCore(EnvConfig(**OPTS))
-
-
-def _near(core: GameCore, s: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Every pattern's fresh state moved onto its reference point at arc length s (P,)."""
-    n = core.n_patterns
-    state, _ = core.fresh(torch.arange(n), torch.zeros(n, dtype=torch.long), torch.arange(n))
-    state = dict(state)
-    ref = core.bank.lookup(state["pattern"], s)
-    x = state["x"].clone()
-    x[:, S.POS] = ref.position + 1.5  # off the path, so the position errors are not zero
-    x[:, S.EULER.stop - 1] = ref.psi
-    state["x"], state["s"] = x, s.clone()
-    return state
 
 
 def test_bad_turn_lead_raises_and_the_lead_is_part_of_the_interface() -> None:
@@ -46,7 +35,7 @@ def test_bad_turn_lead_raises_and_the_lead_is_part_of_the_interface() -> None:
 
 def test_mid_segment_the_game_is_unchanged(cores) -> None:
     on, off = cores
-    state = _near(on, on.bank.seg_starts[:, 1] + 40.0)
+    state = state_on_path(on, on.bank.seg_starts[:, 1] + 40.0, OFF)
     obs_on, obs_off = on.observe(state), off.observe(state)
     for key in ("aircraft", "adversary", "tracking_error", "cmd_ref", "kappa", "path_error"):
         torch.testing.assert_close(obs_on[key], obs_off[key], rtol=0, atol=0)
@@ -61,7 +50,7 @@ def test_within_the_lead_the_aircraft_flies_by_the_next_trim(cores) -> None:
     on, off = cores
     p = torch.arange(on.n_patterns)
     for k in range(1, on.bank.seg_starts.shape[1]):
-        state = _near(on, on.bank.seg_starts[:, k] - LEAD / 2)
+        state = state_on_path(on, on.bank.seg_starts[:, k] - LEAD / 2, OFF)
         obs_on, obs_off = on.observe(state), off.observe(state)
         nxt, cur = on.bank.seg_state[p, k], on.bank.seg_state[p, k - 1]
         # the trim channels are the next segment's ...
@@ -92,5 +81,5 @@ def test_within_the_lead_the_aircraft_flies_by_the_next_trim(cores) -> None:
         _, out = on.step(state, zero)
         torch.testing.assert_close(out["cmd"], on.command(state, zero))
     # past the boundary both are on the new segment again
-    state = _near(on, on.bank.seg_starts[:, 1] + 1.0)
+    state = state_on_path(on, on.bank.seg_starts[:, 1] + 1.0, OFF)
     torch.testing.assert_close(on.observe(state)["aircraft"], off.observe(state)["aircraft"])
