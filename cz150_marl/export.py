@@ -43,6 +43,12 @@ Exporter: ``torch.onnx.export(..., dynamo=True)`` (the torch.export based export
 in torch >= 2.9 and the one maintained in torch 2.13; it needs ``onnxscript``), opset 18, with
 a dynamic batch dimension. The legacy TorchScript exporter is deprecated in torch 2.13.
 
+Flight computer: the sidecar describes the layers the flight computer runs around the graph
+(envelope protection, integrating trim, path-error integrator, turn anticipation) as the run
+was trained, or with ``--flight-computer KEY=VALUE ...`` as given (the settings a policy was
+measured with at evaluation; :func:`flight_computer_overrides`); the graph is the same either
+way, and the parity rollouts fly the settings the sidecar describes.
+
 Parity check (run by the export itself): ``--n-parity`` observations from closed-loop rollouts
 of the trained policy in the native batched simulator (:class:`~cz150_marl.envs.core.GameCore`,
 the run's env config; the run's adversary acts in ``adversarial`` mode) are fed to ONNX Runtime
@@ -57,6 +63,7 @@ observations. Any failure exits nonzero with a message saying which output and b
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import hashlib
 import json
@@ -64,6 +71,7 @@ import math
 import platform
 import sys
 import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -80,6 +88,7 @@ from cz150_marl.envs.channels import (
     TRACKING_NAMES,
     TRACKING_UNITS,
 )
+from cz150_marl.envs.config import FLIGHT_COMPUTER_FIELDS, env_config_from_dict
 from cz150_marl.envs.core import WIND_REF_MAX_SCALE, WIND_REF_MIN_COS, GameCore
 from cz150_marl.evaluation.trials import Controller
 from cz150_marl.physics import state as S
@@ -108,6 +117,8 @@ __all__ = [
     "require_deploy",
     "load_run",
     "load_run_config",
+    "flight_computer_overrides",
+    "with_flight_computer",
     "make_core",
     "onnx_controller",
     "observation_normaliser",
@@ -320,6 +331,68 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
         adversary = adversary.float().eval()
     return RunPolicy(run_dir, cfg, net, adversary, path,
                      None if iteration is None else int(iteration), config_hash(cfg))
+
+
+# ------------------------------------------------------------ flight-computer overrides
+def flight_computer_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """Parse ``KEY=VALUE`` items (``--flight-computer``) into flight-computer settings.
+
+    KEY is an :data:`~cz150_marl.envs.config.FLIGHT_COMPUTER_FIELDS` name, with or without
+    ``env.``; VALUE is read as a Hydra / OmegaConf value (``true``, ``65``, ``[dA]``), so the
+    items are spelled as evaluate.py's ``env.`` overrides.
+
+    Raises:
+        ValueError: naming the item, for a malformed item, an unknown or repeated key, or a
+            key that is not a flight-computer setting (one that changes what the network
+            observes or how its action maps to a command cannot change without retraining).
+
+    """
+    from omegaconf import OmegaConf
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip().removeprefix("env.")
+        if not sep or not key or not value.strip():
+            raise ValueError(f"--flight-computer {item!r}: expected KEY=VALUE, e.g. "
+                             f"turn_lead=8")
+        if key not in FLIGHT_COMPUTER_FIELDS:
+            raise ValueError(f"--flight-computer {item!r}: {key!r} is not a flight-computer "
+                             f"setting; those are {', '.join(FLIGHT_COMPUTER_FIELDS)}")
+        if key in out:
+            raise ValueError(f"--flight-computer {item!r}: {key} given twice")
+        out[key] = OmegaConf.to_container(OmegaConf.from_dotlist([f"v={value}"]))["v"]
+    return out
+
+
+def with_flight_computer(cfg: RunConfig, overrides: Mapping[str, Any]) -> RunConfig:
+    """``cfg`` with its env's flight-computer settings replaced by ``overrides`` (validated
+    as the env config validates them; ValueError naming the key).
+    """
+    bad = set(overrides) - set(FLIGHT_COMPUTER_FIELDS)
+    if bad:
+        raise ValueError(f"not flight-computer settings: {sorted(bad)}")
+    if not overrides:
+        return cfg
+    env = {f.name: getattr(cfg.env, f.name) for f in dataclasses.fields(cfg.env)}
+    env.update(overrides)
+    return dataclasses.replace(cfg, env=env_config_from_dict(env))
+
+
+def _flight_computer(trained: RunConfig, flown: RunConfig,
+                     overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """The sidecar's account of where its flight-computer entries come from."""
+    def plain(v: Any) -> Any:
+        return list(v) if isinstance(v, tuple) else v
+
+    return {
+        "settings": ("the run's own (as trained)" if not overrides else
+                     "the run's own, with the export's --flight-computer overrides (the "
+                     "entries envelope_protection, path_integrator, turn_lead and auto_trim "
+                     "describe the flight computer as exported)"),
+        "overrides": {k: plain(getattr(flown.env, k)) for k in overrides},
+        "trained": {k: plain(getattr(trained.env, k)) for k in overrides},
+    }
 
 
 # ---------------------------------------------------------------------- the exported module
@@ -657,8 +730,13 @@ def _versions() -> dict[str, str]:
 
 
 def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_path: Path,
-                  parity: dict[str, Any] | None) -> dict[str, Any]:
-    """Everything a flight computer needs next to the ONNX file (README: "Flight-ready export")."""
+                  parity: dict[str, Any] | None, trained: RunConfig | None = None
+                  ) -> dict[str, Any]:
+    """Everything a flight computer needs next to the ONNX file (README: "Flight-ready export").
+
+    ``run.cfg`` is the config as exported (with any ``--flight-computer`` overrides); ``trained``
+    the run's own config, when it differs.
+    """
     offset, scale = observation_normaliser(core)
     cfg = run.cfg
     units = (list(TRACKING_UNITS) + list(_CMD_UNITS) * 2 + ["-"] * 4 + ["1/m", "rad"])
@@ -775,6 +853,10 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
                          + ", m_0 = 0; e = the measured tracking error channel (the same "
                            "values as the observation's err_<name> before scaling)"}
         if cfg.env.integral_channels else None,
+        "flight_computer": _flight_computer(
+            trained or cfg, cfg,
+            {} if trained is None else {f: getattr(cfg.env, f) for f in FLIGHT_COMPUTER_FIELDS
+                                        if getattr(cfg.env, f) != getattr(trained.env, f)}),
         "envelope_protection": _envelope_protection(cfg.env),
         "path_integrator": _path_integrator(cfg.env),
         "turn_lead": _turn_lead(cfg.env),
@@ -919,7 +1001,8 @@ def _auto_trim(env: Any) -> dict[str, Any] | None:
 # ---------------------------------------------------------------------------- the command
 def export(run_dir: str | Path, checkpoint: str | Path | None = None,
            out: str | Path | None = None, pwm: bool = False, n_parity: int = 4096,
-           tol: float = 1e-5, seed: int = 12345, verbose: bool = True) -> dict[str, Any]:
+           tol: float = 1e-5, seed: int = 12345, verbose: bool = True,
+           flight_computer: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Export a run's aircraft policy to ONNX + JSON sidecar and run the parity check.
 
     Args:
@@ -932,6 +1015,10 @@ def export(run_dir: str | Path, checkpoint: str | Path | None = None,
         tol: absolute tolerance of the parity check.
         seed: seed of the parity rollouts.
         verbose: print what was written and the parity numbers.
+        flight_computer: flight-computer settings the policy is to fly with instead of the
+            run's own (:func:`flight_computer_overrides`; e.g. the evaluation-time settings a
+            policy was measured with): the parity rollouts fly them and the sidecar describes
+            them. The graph is the same either way.
 
     Returns:
         ``{"onnx": path, "sidecar": path, "parity": {...}}``.
@@ -943,6 +1030,8 @@ def export(run_dir: str | Path, checkpoint: str | Path | None = None,
     """
     require_deploy()
     run = load_run(run_dir, checkpoint)
+    trained = run.cfg
+    run = dataclasses.replace(run, cfg=with_flight_computer(trained, flight_computer or {}))
     core = make_core(run.cfg)
     module = FlightPolicy(run.aircraft, core, pwm=pwm).eval()
     out = Path(out) if out is not None else run.run_dir / "export" / "policy.onnx"
@@ -956,7 +1045,7 @@ def export(run_dir: str | Path, checkpoint: str | Path | None = None,
         parity["rollout_seed"] = int(seed)
     sidecar = out.with_suffix(".json")
     with open(sidecar, "w") as fh:
-        json.dump(build_sidecar(run, module, core, out, parity), fh, indent=1)
+        json.dump(build_sidecar(run, module, core, out, parity, trained), fh, indent=1)
         fh.write("\n")
     if verbose:
         print(f"exported {run.checkpoint} -> {out} (+ {sidecar.name})")
@@ -983,10 +1072,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="rollout observations for the parity check (0 = skip)")
     ap.add_argument("--tol", type=float, default=1e-5, help="parity tolerance (abs)")
     ap.add_argument("--seed", type=int, default=12345, help="seed of the parity rollouts")
+    ap.add_argument("--flight-computer", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="fly and describe these flight-computer settings instead of the "
+                         "run's own (protection, trim, integrator, turn lead; e.g. "
+                         "turn_lead=8 bank_limit_deg=65)")
     args = ap.parse_args(argv)
     try:
         export(args.run_dir, args.checkpoint, args.out, args.pwm, args.n_parity, args.tol,
-               args.seed)
+               args.seed, flight_computer=flight_computer_overrides(args.flight_computer))
     except ImportError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3

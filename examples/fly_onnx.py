@@ -14,7 +14,9 @@ Examples:
     python examples/fly_onnx.py policy.onnx --run-dir outputs/run --max-steps 500
 
 The run directory (for the simulator's config, and the PyTorch policy when comparing) is
-read from the sidecar ``policy.json`` unless ``--run-dir`` is given.
+read from the sidecar ``policy.json`` unless ``--run-dir`` is given; the simulator flies the
+flight computer the sidecar describes (the run's own settings, or the export's
+``--flight-computer`` overrides).
 
 """
 
@@ -32,6 +34,7 @@ from cz150_marl.export import (
     make_core,
     onnx_controller,
     require_deploy,
+    with_flight_computer,
 )
 
 
@@ -55,7 +58,9 @@ def main(argv: list[str] | None = None) -> dict:
     sidecar_path = Path(args.sidecar) if args.sidecar else onnx_path.with_suffix(".json")
     sidecar = json.loads(sidecar_path.read_text())
     run_dir = Path(args.run_dir or sidecar["source"]["run_dir"])
-    cfg = load_run_config(run_dir)
+    # the flight computer the sidecar describes: the run's own, or the export's overrides
+    overrides = (sidecar.get("flight_computer") or {}).get("overrides") or {}
+    cfg = with_flight_computer(load_run_config(run_dir), overrides)
     core = make_core(cfg, args.uncertainty)
 
     controllers = {"onnx": onnx_controller(onnx_path, sidecar["action_half_range"])}

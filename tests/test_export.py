@@ -200,6 +200,7 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert set(trim["limit"]) == {"dA", "dR"} and "b_(k+1)" in trim["law"]
     assert side["dt"] == 0.04 and len(side["trim_table"]["trims"]) == 21
     assert side["source"]["config_hash"] == E.load_run(run_dir).config_hash
+    assert side["flight_computer"]["overrides"] == {}  # the run's own settings
     assert side["versions"]["onnxruntime"] and side["versions"]["torch"] == torch.__version__
 
 
@@ -228,15 +229,60 @@ def test_fly_onnx_matches_torch(exported, capsys):
     assert abs(onnx["maxpe"] - ref["maxpe"]) < 1e-3
 
 
-def test_export_without_pwm(run_dir, tmp_path):
+def test_export_without_pwm_with_flight_computer_overrides(run_dir, tmp_path, capsys):
+    """A plain export, flown with other flight-computer settings than the run's: the graph is
+    the same, the sidecar describes the settings as exported (and where they came from), and
+    the standalone runner flies them."""
     _need_deploy()
     import onnx
 
     out = tmp_path / "plain.onnx"
-    res = E.export(run_dir, out=out, pwm=False, n_parity=256, verbose=False)
+    fc = E.flight_computer_overrides(["turn_lead=4", "env.bank_limit_deg=65",
+                                      "bank_limit_gain=1.5", "alpha_limiter=false"])
+    res = E.export(run_dir, out=out, pwm=False, n_parity=256, verbose=False,
+                   flight_computer=fc)
     model = onnx.load(str(out))
     assert [o.name for o in model.graph.output] == ["action", "delta_cmd_offset", "delta_cmd"]
     assert res["parity"]["onnx_vs_torch/delta_cmd"] <= 1e-5
+    side = json.loads(out.with_suffix(".json").read_text())
+    assert side["flight_computer"]["overrides"] == {"turn_lead": 4.0, "bank_limit_deg": 65.0,
+                                                    "bank_limit_gain": 1.5,
+                                                    "alpha_limiter": False}
+    assert side["flight_computer"]["trained"] == {"turn_lead": 8.0, "bank_limit_deg": 60.0,
+                                                  "bank_limit_gain": 2.0,
+                                                  "alpha_limiter": True}
+    assert side["turn_lead"]["lead_m"] == 4.0
+    prot = side["envelope_protection"]
+    assert "alpha_limiter" not in prot and "speed_protection" in prot
+    assert prot["bank_limiter"]["bank_limit_deg"] == 65.0
+    assert prot["bank_limiter"]["gain_rad_per_rad"] == 1.5
+    # the weights' run is still named by its trained config
+    assert side["source"]["config_hash"] == E.load_run(run_dir).config_hash
+    spec = importlib.util.spec_from_file_location("fly_onnx", ROOT / "examples" / "fly_onnx.py")
+    fly = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fly)
+    flown = fly.main([str(out), "--seed", "3", "--max-steps", "60", "--compare-torch"])
+    capsys.readouterr()
+    assert abs(flown["onnx"]["mpe"] - flown["torch"]["mpe"]) < 1e-3
+
+
+def test_flight_computer_overrides_are_checked():
+    assert E.flight_computer_overrides(["auto_trim_channels=[dA,dR]", "pitch_limiter=true",
+                                        "turn_lead=8"]) == {
+        "auto_trim_channels": ["dA", "dR"], "pitch_limiter": True, "turn_lead": 8}
+    for items, match in ((["observation=paper"], "not a flight-computer setting"),
+                         (["action_half_range=[1,1,1,1]"], "not a flight-computer setting"),
+                         (["turn_lead"], "expected KEY=VALUE"),
+                         (["turn_lead="], "expected KEY=VALUE"),
+                         (["turn_lead=4", "env.turn_lead=6"], "given twice")):
+        with pytest.raises(ValueError, match=match):
+            E.flight_computer_overrides(items)
+    from cz150_marl.training.config import RunConfig
+
+    with pytest.raises(ValueError, match="turn_lead"):
+        E.with_flight_computer(RunConfig(), {"turn_lead": -1.0})
+    cfg = E.with_flight_computer(RunConfig(), {"auto_trim_channels": ["dA"], "auto_trim": True})
+    assert cfg.env.auto_trim_channels == ("dA",) and cfg.env.auto_trim
 
 
 def test_cli_exit_codes(monkeypatch, capsys):
@@ -248,3 +294,6 @@ def test_cli_exit_codes(monkeypatch, capsys):
     assert "parity check FAILED" in capsys.readouterr().err
     monkeypatch.undo()
     assert E.main(["/nonexistent/run", "--n-parity", "0"]) in (1, 3)
+    capsys.readouterr()
+    assert E.main(["somewhere", "--flight-computer", "observation=paper"]) == 1
+    assert "not a flight-computer setting" in capsys.readouterr().err

@@ -25,7 +25,8 @@ from cz150_marl.paths import GAMMA_REF, K_REF
 from cz150_marl.uncertainty import MODES
 
 __all__ = ["RewardConfig", "TerminationConfig", "InitialOffsetConfig", "EnvConfig",
-           "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "ANTICIPATION_FIELDS", "WIND_REFERENCES",
+           "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "ANTICIPATION_FIELDS",
+           "FLIGHT_COMPUTER_FIELDS", "WIND_REFERENCES",
            "env_config_from_dict"]
 
 #: Settings of ``env.wind_reference``: where the wind-corrected attitude reference applies.
@@ -537,6 +538,12 @@ PROTECTION_FIELDS = ("alpha_limiter", "alpha_limit_deg", "alpha_limit_gain", "sp
 AUTO_TRIM_FIELDS = ("auto_trim", "auto_trim_tau", "auto_trim_channels", "auto_trim_limit")
 INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", *PROTECTION_FIELDS,
                     *AUTO_TRIM_FIELDS)
+#: Every flight-computer setting around a trained policy (the envelope protection, the
+#: integrating trim, the path-error integrator, the turn anticipation): what evaluate.py's
+#: flight-computer choices and the export's ``--flight-computer`` overrides may change without
+#: retraining (the network's inputs and outputs keep their meaning).
+FLIGHT_COMPUTER_FIELDS = (*PROTECTION_FIELDS, *AUTO_TRIM_FIELDS, *INTEGRATOR_FIELDS,
+                          *ANTICIPATION_FIELDS)
 #: EnvConfig fields that only shape training (the reset pattern distribution, the dwell
 #: process, the safety margin of the termination limits): evaluation resets them to their
 #: defaults, so every controller meets the same trial distribution and the same limits.
