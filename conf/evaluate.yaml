@@ -7,6 +7,9 @@ defaults:
   - aircraft: cz150
   - env: default          # evaluation environment; env.uncertainty is set per condition
   - base_evaluate
+  # a named flight computer (cz150_marl.envs.config.FLIGHT_COMPUTERS), e.g.
+  # flight_computer=recommended: how results/runs/ensemble_greedy6 is flown
+  - flight_computer: null
   - override hydra/job_logging: default
   - _self_
 

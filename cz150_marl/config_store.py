@@ -15,6 +15,9 @@ node                  built from
 ``base_config``       the top-level fields of :class:`cz150_marl.training.config.RunConfig`
 ``base_evaluate``     :class:`cz150_marl.evaluation.config.EvalConfig` (without ``env`` and
                       ``aircraft``, which come from their groups)
+``flight_computer/*`` :data:`cz150_marl.envs.config.FLIGHT_COMPUTERS` (evaluate.py's
+                      ``flight_computer=NAME``: the named layers' choices ``env`` and their
+                      ``env.`` values; package ``_global_``)
 ====================  =================================================================
 
 The nodes are plain containers (tuples as lists); the entry scripts convert the composed config
@@ -30,7 +33,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-__all__ = ["config_nodes", "register_configs"]
+__all__ = ["config_nodes", "flight_computer_nodes", "register_configs"]
 
 
 def _plain(value: Any) -> Any:
@@ -68,10 +71,27 @@ def config_nodes() -> list[tuple[str | None, str, dict[str, Any]]]:
     ]
 
 
+def flight_computer_nodes() -> list[tuple[str, dict[str, Any]]]:
+    """``(name, node)`` of each named flight computer, as evaluate.py composes it: every layer
+    it names flown from the evaluation env (``<layer>: env``), with the env values of
+    :func:`~cz150_marl.envs.config.flight_computer_settings`.
+    """
+    from cz150_marl.envs.config import FLIGHT_COMPUTERS, flight_computer_settings
+
+    return [(name, {**{layer: "env" for layer in layers},
+                    "env": _plain(flight_computer_settings(name))})
+            for name, layers in FLIGHT_COMPUTERS.items()]
+
+
 def register_configs() -> None:
-    """Store the nodes of :func:`config_nodes` in Hydra's ``ConfigStore`` (idempotent)."""
+    """Store the nodes of :func:`config_nodes` and :func:`flight_computer_nodes` in Hydra's
+    ``ConfigStore`` (idempotent).
+    """
     from hydra.core.config_store import ConfigStore
 
     store = ConfigStore.instance()
     for group, name, node in config_nodes():
         store.store(name=name, node=node, group=group, provider="cz150_marl")
+    for name, node in flight_computer_nodes():
+        store.store(name=name, node=node, group="flight_computer", package="_global_",
+                    provider="cz150_marl")

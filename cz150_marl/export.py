@@ -45,9 +45,10 @@ a dynamic batch dimension. The legacy TorchScript exporter is deprecated in torc
 
 Flight computer: the sidecar describes the layers the flight computer runs around the graph
 (envelope protection, integrating trim, path-error integrator, turn anticipation) as the run
-was trained, or with ``--flight-computer KEY=VALUE ...`` as given (the settings a policy was
-measured with at evaluation; :func:`flight_computer_overrides`); the graph is the same either
-way, and the parity rollouts fly the settings the sidecar describes.
+was trained, or with ``--flight-computer NAME|KEY=VALUE ...`` as given (the settings a policy
+was measured with at evaluation, e.g. ``recommended``; :func:`flight_computer_overrides`);
+the graph is the same either way, and the parity rollouts fly the settings the sidecar
+describes.
 
 Parity check (run by the export itself): ``--n-parity`` observations from closed-loop rollouts
 of the trained policy in the native batched simulator (:class:`~cz150_marl.envs.core.GameCore`,
@@ -88,7 +89,12 @@ from cz150_marl.envs.channels import (
     TRACKING_NAMES,
     TRACKING_UNITS,
 )
-from cz150_marl.envs.config import FLIGHT_COMPUTER_FIELDS, env_config_from_dict
+from cz150_marl.envs.config import (
+    FLIGHT_COMPUTER_FIELDS,
+    FLIGHT_COMPUTERS,
+    env_config_from_dict,
+    flight_computer_settings,
+)
 from cz150_marl.envs.core import WIND_REF_MAX_SCALE, WIND_REF_MIN_COS, GameCore
 from cz150_marl.evaluation.trials import Controller
 from cz150_marl.physics import state as S
@@ -335,32 +341,50 @@ def load_run(run_dir: str | Path, checkpoint: str | Path | None = None) -> RunPo
 
 # ------------------------------------------------------------ flight-computer overrides
 def flight_computer_overrides(items: Sequence[str]) -> dict[str, Any]:
-    """Parse ``KEY=VALUE`` items (``--flight-computer``) into flight-computer settings.
+    """Parse ``--flight-computer`` items into flight-computer settings.
 
+    Each item is ``KEY=VALUE`` or the name of a flight computer of
+    :data:`~cz150_marl.envs.config.FLIGHT_COMPUTERS` (``recommended``), which stands for all its
+    settings (:func:`~cz150_marl.envs.config.flight_computer_settings`, as evaluate.py's
+    ``flight_computer=NAME`` flies them); ``KEY=VALUE`` items override a named one's values.
     KEY is an :data:`~cz150_marl.envs.config.FLIGHT_COMPUTER_FIELDS` name, with or without
     ``env.``; VALUE is read as a Hydra / OmegaConf value (``true``, ``65``, ``[dA]``), so the
     items are spelled as evaluate.py's ``env.`` overrides.
 
     Raises:
-        ValueError: naming the item, for a malformed item, an unknown or repeated key, or a
-            key that is not a flight-computer setting (one that changes what the network
-            observes or how its action maps to a command cannot change without retraining).
+        ValueError: naming the item, for a malformed item, an unknown name, more than one
+            name, a repeated key, or a key that is not a flight-computer setting (one that
+            changes what the network observes or how its action maps to a command cannot
+            change without retraining).
 
     """
     from omegaconf import OmegaConf
 
+    named = [item for item in items if "=" not in item]
+    if len(named) > 1:
+        raise ValueError(f"--flight-computer: one named flight computer at most, got {named}")
     out: dict[str, Any] = {}
+    for name in named:
+        if name not in FLIGHT_COMPUTERS:
+            raise ValueError(f"--flight-computer {name!r}: expected KEY=VALUE (e.g. "
+                             f"turn_lead=8) or a named flight computer, one of "
+                             f"{sorted(FLIGHT_COMPUTERS)}")
+        out.update(flight_computer_settings(name))
+    given: set[str] = set()
     for item in items:
-        key, sep, value = item.partition("=")
+        if item in named:
+            continue
+        key, _, value = item.partition("=")
         key = key.strip().removeprefix("env.")
-        if not sep or not key or not value.strip():
+        if not key or not value.strip():
             raise ValueError(f"--flight-computer {item!r}: expected KEY=VALUE, e.g. "
                              f"turn_lead=8")
         if key not in FLIGHT_COMPUTER_FIELDS:
             raise ValueError(f"--flight-computer {item!r}: {key!r} is not a flight-computer "
                              f"setting; those are {', '.join(FLIGHT_COMPUTER_FIELDS)}")
-        if key in out:
+        if key in given:
             raise ValueError(f"--flight-computer {item!r}: {key} given twice")
+        given.add(key)
         out[key] = OmegaConf.to_container(OmegaConf.from_dotlist([f"v={value}"]))["v"]
     return out
 
@@ -1072,10 +1096,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="rollout observations for the parity check (0 = skip)")
     ap.add_argument("--tol", type=float, default=1e-5, help="parity tolerance (abs)")
     ap.add_argument("--seed", type=int, default=12345, help="seed of the parity rollouts")
-    ap.add_argument("--flight-computer", nargs="+", default=[], metavar="KEY=VALUE",
+    ap.add_argument("--flight-computer", nargs="+", default=[], metavar="NAME|KEY=VALUE",
                     help="fly and describe these flight-computer settings instead of the "
-                         "run's own (protection, trim, integrator, turn lead; e.g. "
-                         "turn_lead=8 bank_limit_deg=65)")
+                         "run's own (protection, trim, integrator, turn lead): a named one "
+                         f"({', '.join(sorted(FLIGHT_COMPUTERS))}) and / or KEY=VALUE "
+                         "items, e.g. turn_lead=8 bank_limit_deg=65")
     args = ap.parse_args(argv)
     try:
         export(args.run_dir, args.checkpoint, args.out, args.pwm, args.n_parity, args.tol,

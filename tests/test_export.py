@@ -277,6 +277,14 @@ def test_flight_computer_overrides_are_checked():
                          (["turn_lead=4", "env.turn_lead=6"], "given twice")):
         with pytest.raises(ValueError, match=match):
             E.flight_computer_overrides(items)
+    from cz150_marl.envs.config import flight_computer_settings
+
+    named = E.flight_computer_overrides(["recommended", "turn_lead=10"])
+    assert named == {**flight_computer_settings("recommended"), "turn_lead": 10}
+    for items, match in ((["recommended", "recommended"], "one named flight computer"),
+                         (["bogus"], "named flight computer, one of")):
+        with pytest.raises(ValueError, match=match):
+            E.flight_computer_overrides(items)
     from cz150_marl.training.config import RunConfig
 
     with pytest.raises(ValueError, match="turn_lead"):

@@ -26,7 +26,8 @@ from cz150_marl.uncertainty import MODES
 
 __all__ = ["RewardConfig", "TerminationConfig", "InitialOffsetConfig", "EnvConfig",
            "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "ANTICIPATION_FIELDS",
-           "FLIGHT_COMPUTER_FIELDS", "WIND_REFERENCES",
+           "FLIGHT_COMPUTER_FIELDS", "FLIGHT_COMPUTER_LAYERS", "FLIGHT_COMPUTERS",
+           "flight_computer_settings", "WIND_REFERENCES",
            "env_config_from_dict"]
 
 #: Settings of ``env.wind_reference``: where the wind-corrected attitude reference applies.
@@ -538,12 +539,31 @@ PROTECTION_FIELDS = ("alpha_limiter", "alpha_limit_deg", "alpha_limit_gain", "sp
 AUTO_TRIM_FIELDS = ("auto_trim", "auto_trim_tau", "auto_trim_channels", "auto_trim_limit")
 INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", *PROTECTION_FIELDS,
                     *AUTO_TRIM_FIELDS)
-#: Every flight-computer setting around a trained policy (the envelope protection, the
-#: integrating trim, the path-error integrator, the turn anticipation): what evaluate.py's
-#: flight-computer choices and the export's ``--flight-computer`` overrides may change without
-#: retraining (the network's inputs and outputs keep their meaning).
-FLIGHT_COMPUTER_FIELDS = (*PROTECTION_FIELDS, *AUTO_TRIM_FIELDS, *INTEGRATOR_FIELDS,
-                          *ANTICIPATION_FIELDS)
+#: The flight computer's layers around a trained policy, by evaluate.py's choice that flies
+#: each of them from the evaluation env (``protection=env`` and so on) instead of as trained.
+FLIGHT_COMPUTER_LAYERS = {"protection": PROTECTION_FIELDS, "integrator": INTEGRATOR_FIELDS,
+                          "auto_trim": AUTO_TRIM_FIELDS, "anticipation": ANTICIPATION_FIELDS}
+#: Every flight-computer setting (the envelope protection, the integrating trim, the path-error
+#: integrator, the turn anticipation): what evaluate.py's flight-computer choices and the
+#: export's ``--flight-computer`` overrides may change without retraining (the network's inputs
+#: and outputs keep their meaning).
+FLIGHT_COMPUTER_FIELDS = tuple(f for fields in FLIGHT_COMPUTER_LAYERS.values() for f in fields)
+#: Named flight computers: the evaluation-time settings a shipped policy was measured with.
+#: Each gives the layers it flies from the evaluation env and the values of their settings
+#: that differ from the defaults; ``evaluate.py flight_computer=NAME`` and the export's
+#: ``--flight-computer NAME`` apply the same settings (:func:`flight_computer_settings`).
+#: ``recommended``: how ``results/runs/ensemble_greedy6`` is flown (docs/learning.md, section 5,
+#: "Turn anticipation"): the alpha limiter and the low-speed protection, the bank limiter at
+#: 65 deg with gain 1.5, the pitch limiter, the path-error integrator and an 8 m turn lead;
+#: the integrating trim stays as trained.
+FLIGHT_COMPUTERS: dict[str, dict[str, dict[str, Any]]] = {
+    "recommended": {
+        "protection": {"alpha_limiter": True, "speed_protection": True, "bank_limiter": True,
+                       "bank_limit_deg": 65.0, "bank_limit_gain": 1.5, "pitch_limiter": True},
+        "integrator": {"path_integrator": True},
+        "anticipation": {"turn_lead": 8.0},
+    },
+}
 #: EnvConfig fields that only shape training (the reset pattern distribution, the dwell
 #: process, the safety margin of the termination limits): evaluation resets them to their
 #: defaults, so every controller meets the same trial distribution and the same limits.
@@ -561,6 +581,21 @@ _NESTED = {
 
 def _tuples(d: dict[str, Any]) -> dict[str, Any]:
     return {k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in d.items()}
+
+
+def flight_computer_settings(name: str) -> dict[str, Any]:
+    """Every setting of the layers the named flight computer flies (:data:`FLIGHT_COMPUTERS`):
+    the defaults of those layers with the preset's values, as ``evaluate.py`` flies them with
+    ``<layer>=env`` from a default evaluation env. ValueError naming the known presets.
+    """
+    if name not in FLIGHT_COMPUTERS:
+        raise ValueError(f"unknown flight computer {name!r}; known: {sorted(FLIGHT_COMPUTERS)}")
+    default = EnvConfig()
+    out: dict[str, Any] = {}
+    for layer, values in FLIGHT_COMPUTERS[name].items():
+        out.update({f: getattr(default, f) for f in FLIGHT_COMPUTER_LAYERS[layer]})
+        out.update(values)
+    return out
 
 
 def env_config_from_dict(data: dict[str, Any]) -> EnvConfig:

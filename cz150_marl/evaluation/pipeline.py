@@ -28,11 +28,8 @@ import numpy as np
 import torch
 
 from cz150_marl.envs.config import (
-    ANTICIPATION_FIELDS,
-    AUTO_TRIM_FIELDS,
-    INTEGRATOR_FIELDS,
+    FLIGHT_COMPUTER_LAYERS,
     INTERFACE_FIELDS,
-    PROTECTION_FIELDS,
     TRAINING_FIELDS,
     EnvConfig,
 )
@@ -86,12 +83,12 @@ def _env_diff(a: Any, b: Any) -> list[str]:
 #: The flight-computer layers a trained policy may fly with the evaluation env's settings of
 #: instead of its own: (EvalConfig choice, the EnvConfig fields it takes, the tables' tag,
 #: whether the evaluation env has the layer on).
-_FLIGHT_COMPUTER = (
-    ("protection", PROTECTION_FIELDS, "protection", lambda env: env.protected),
-    ("integrator", INTEGRATOR_FIELDS, "integrator", lambda env: env.path_integrator),
-    ("auto_trim", AUTO_TRIM_FIELDS, "trim", lambda env: env.auto_trim),
-    ("anticipation", ANTICIPATION_FIELDS, "turn lead", lambda env: env.turn_lead > 0),
-)
+_FLIGHT_COMPUTER = tuple(
+    (choice, FLIGHT_COMPUTER_LAYERS[choice], layer, on) for choice, layer, on in (
+        ("protection", "protection", lambda env: env.protected),
+        ("integrator", "integrator", lambda env: env.path_integrator),
+        ("auto_trim", "trim", lambda env: env.auto_trim),
+        ("anticipation", "turn lead", lambda env: env.turn_lead > 0)))
 
 
 def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
