@@ -145,6 +145,36 @@ def test_robust_preset_is_rarl_at_500_from_a_start(compose_conf):
         0.05, 1.0, 60.0)
 
 
+def _t2_check():
+    import importlib.util
+
+    path = CONF.parent / "benchmarks" / "t2_check.py"
+    spec = importlib.util.spec_from_file_location("t2_check", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, seed):
+    """benchmarks/t2_check.py's three stages (500 iterations, T2's budget) compose to the
+    configs of the shipped budget runs (results/runs/budget_start_s<S>, budget_rarl_s<S>,
+    budget500_s<S>), which differ only in where their start was stored."""
+    t2 = _t2_check()
+    stages = t2.stage_commands(Path("/tmp/t2"), seed, (150, 250, 100))
+    names = (f"budget_start_s{seed}", f"budget_rarl_s{seed}", f"budget500_s{seed}")
+    modes = []
+    for (_, overrides), name in zip(stages, names, strict=True):
+        shipped = yaml.safe_load((CONF.parent / "results" / "runs" / name / "config.yaml")
+                                 .read_text())
+        cfg = run_config(compose_conf, *overrides)
+        differ = changed(cfg, run_config_from_dict(shipped))
+        assert differ <= {"train.init_from"}, (name, differ)
+        modes.append((cfg.train.mode, cfg.train.n_iter))
+    assert modes == [("stochastic", 150), ("rarl", 250), ("rarl", 100)]
+    assert sum(n for _, n in modes) == t2.BUDGET
+
+
 def test_train_modes_share_the_train_base(compose_conf):
     for mode in ("rarl", "stochastic", "adversary_vs_uic"):
         assert run_config(compose_conf, f"train={mode}").train == TrainConfig(mode=mode)

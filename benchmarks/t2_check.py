@@ -1,0 +1,122 @@
+"""T2 at its budget: the robust recipe in 500 iterations, then the T2 trials.
+
+Trains the robust recipe's three stages (docs/learning.md, section 3) with their iterations
+cut to T2's budget of 500 (by default 150 stochastic + 250 RARL + 100 RARL with the
+integrating trim; every iteration at the paper's 16,384 samples per phase, and a stochastic
+iteration has one phase where a RARL iteration has two), then flies the stage-3 policy with
+the recommended flight computer (``evaluate.py flight_computer=recommended``) on T2's 1000
+test trials per condition (seeds 1,000,000 on, the evaluation adversary trained against the
+UIC) and prints MPE, MaxPE and failures against T2's bars:
+
+- adversarial: MPE <= 4.21 m, MaxPE <= 6.46 m, failures <= 0.5 %;
+- stochastic: MPE <= 2.29 m.
+
+The exit code is 0 when all four hold, 1 otherwise; the figures are printed either way
+(``--json`` for one machine-readable line). ``train_s`` is the three stages' wall time.
+The run directories resume: rerunning the same command continues a killed stage and skips
+the finished ones (``train.py`` resumes from ``checkpoints/last.pt``).
+
+Usage:
+    python benchmarks/t2_check.py --run-dir outputs/t2_s0 --seed 0 [--json]
+    python benchmarks/t2_check.py --run-dir outputs/t2_s0 --skip-train      # evaluate only
+    python benchmarks/t2_check.py --run-dir outputs/t2_s0 --stages 150 150 200
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+#: T2 of docs/learning.md: (condition, metric, bound).
+TARGETS = (("adversarial", "mpe_mean", 4.21), ("adversarial", "maxpe_mean", 6.46),
+           ("adversarial", "failure_rate", 0.005), ("stochastic", "mpe_mean", 2.29))
+BUDGET = 500
+#: stage 3's integrating trim and reward as the shipped best stage-3 runs trained it
+#: (docs/learning.md, section 5, "A wind-corrected attitude reference").
+STAGE3 = ("env.auto_trim_limit=0.8", "env.auto_trim_tau=2.5", "env.wind_reference=reward")
+
+
+def stage_commands(run_dir: Path, seed: int, stages: tuple[int, int, int]
+                   ) -> list[tuple[Path, list[str]]]:
+    """The three ``train.py`` calls: (run directory, overrides) per stage."""
+    n1, n2, n3 = stages
+    d1, d2, d3 = run_dir / "stage1", run_dir / "stage2", run_dir / "stage3"
+    common = [f"seed={seed}", "logging.progress=false"]
+    return [
+        (d1, ["experiment=robust_start", f"train.n_iter={n1}", *common]),
+        (d2, ["experiment=robust", f"train.n_iter={n2}", f"train.init_from={d1}", *common]),
+        (d3, ["experiment=robust_trim", f"train.n_iter={n3}",
+              f"train.init_from={d2 / 'checkpoints' / f'iter_{n2:04d}.pt'}", *STAGE3, *common]),
+    ]
+
+
+def train(run_dir: Path, seed: int, stages: tuple[int, int, int]) -> float:
+    t0 = time.perf_counter()
+    for d, overrides in stage_commands(run_dir, seed, stages):
+        cmd = [sys.executable, "train.py", *overrides, f"hydra.run.dir={d}"]
+        print("+", " ".join(cmd), flush=True)
+        subprocess.run(cmd, cwd=REPO, check=True)
+    return time.perf_counter() - t0
+
+
+def evaluate(policy_dir: Path, out: Path, trials: int) -> dict[str, dict[str, float]]:
+    cmd = [sys.executable, "evaluate.py", f"runs=[{policy_dir}]", "baselines=[]",
+           "adversary.run=results/runs/adversary_vs_uic", "flight_computer=recommended",
+           f"n_trials={trials}", "figures=false", "progress=false", "example.enabled=false",
+           f"hydra.run.dir={out}"]
+    print("+", " ".join(cmd), flush=True)
+    subprocess.run(cmd, cwd=REPO, check=True)
+    summary = json.loads((out / "evaluation.json").read_text())["summary"]
+    return {row["condition"]: {k: float(row[k]) for k in ("mpe_mean", "maxpe_mean",
+                                                           "failure_rate", "maxpe_p95")}
+            for row in summary}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--run-dir", type=Path, required=True,
+                    help="where the three stages go (stage1/, stage2/, stage3/)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--stages", type=int, nargs=3, default=(150, 250, 100),
+                    metavar=("STOCHASTIC", "RARL", "TRIM"),
+                    help="iterations of the three stages (their sum is T2's budget, 500)")
+    ap.add_argument("--trials", type=int, default=1000, help="trials per condition")
+    ap.add_argument("--skip-train", action="store_true", help="evaluate the stage-3 run only")
+    ap.add_argument("--json", action="store_true", help="print one JSON line")
+    args = ap.parse_args(argv)
+    stages = tuple(args.stages)
+    if min(stages) < 1:
+        ap.error(f"--stages must be positive, got {list(stages)}")
+    if sum(stages) > BUDGET:
+        print(f"warning: {sum(stages)} iterations exceed T2's budget of {BUDGET}",
+              file=sys.stderr)
+    run_dir = args.run_dir.resolve()
+    train_s = None if args.skip_train else train(run_dir, args.seed, stages)
+    figures = evaluate(run_dir / "stage3", run_dir / "evaluation", args.trials)
+    checks = {f"{cond}/{metric} <= {bound:g}": figures[cond][metric] <= bound
+              for cond, metric, bound in TARGETS}
+    result = {"run_dir": str(run_dir), "seed": args.seed, "stages": list(stages),
+              "iterations": sum(stages), "train_s": train_s, "trials": args.trials,
+              **{cond: figures[cond] for cond in ("stochastic", "adversarial")},
+              "checks": checks, "passed": all(checks.values())}
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"T2 at its budget: {sum(stages)} iterations {list(stages)}, seed {args.seed}, "
+              f"{args.trials} trials per condition, flight_computer=recommended")
+        for cond in ("stochastic", "adversarial"):
+            f = figures[cond]
+            print(f"  {cond:12s} MPE {f['mpe_mean']:.2f} m  MaxPE {f['maxpe_mean']:.2f} m  "
+                  f"failures {100 * f['failure_rate']:.1f} %")
+        for name, ok in checks.items():
+            print(f"  {'PASS' if ok else 'FAIL'}  {name}")
+    return 0 if result["passed"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
