@@ -155,7 +155,7 @@ def _t2_check():
     return module
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
 def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, seed):
     """benchmarks/t2_check.py's three stages (500 iterations, T2's budget) compose to the
     configs of the shipped budget runs (results/runs/budget_start_s<S>, budget_rarl_s<S>,
