@@ -403,19 +403,19 @@ def with_flight_computer(cfg: RunConfig, overrides: Mapping[str, Any]) -> RunCon
     return dataclasses.replace(cfg, env=env_config_from_dict(env))
 
 
-def _flight_computer(trained: RunConfig, flown: RunConfig,
-                     overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """The sidecar's account of where its flight-computer entries come from."""
-    def plain(v: Any) -> Any:
-        return list(v) if isinstance(v, tuple) else v
-
+def _flight_computer(trained: RunConfig, flown: RunConfig) -> dict[str, Any]:
+    """The sidecar's account of where its flight-computer entries come from: each setting
+    the exported config ``flown`` changes from the run's ``trained`` one, beside it.
+    """
+    changed = [f for f in FLIGHT_COMPUTER_FIELDS
+               if getattr(flown.env, f) != getattr(trained.env, f)]
     return {
-        "settings": ("the run's own (as trained)" if not overrides else
+        "settings": ("the run's own (as trained)" if not changed else
                      "the run's own, with the export's --flight-computer overrides (the "
                      "entries envelope_protection, path_integrator, turn_lead and auto_trim "
                      "describe the flight computer as exported)"),
-        "overrides": {k: plain(getattr(flown.env, k)) for k in overrides},
-        "trained": {k: plain(getattr(trained.env, k)) for k in overrides},
+        "overrides": _plain({f: getattr(flown.env, f) for f in changed}),
+        "trained": _plain({f: getattr(trained.env, f) for f in changed}),
     }
 
 
@@ -877,10 +877,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
                          + ", m_0 = 0; e = the measured tracking error channel (the same "
                            "values as the observation's err_<name> before scaling)"}
         if cfg.env.integral_channels else None,
-        "flight_computer": _flight_computer(
-            trained or cfg, cfg,
-            {} if trained is None else {f: getattr(cfg.env, f) for f in FLIGHT_COMPUTER_FIELDS
-                                        if getattr(cfg.env, f) != getattr(trained.env, f)}),
+        "flight_computer": _flight_computer(trained or cfg, cfg),
         "envelope_protection": _envelope_protection(cfg.env),
         "path_integrator": _path_integrator(cfg.env),
         "turn_lead": _turn_lead(cfg.env),

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cz150_marl.aircraft import AircraftParams, aircraft_from_dict
-from cz150_marl.envs.config import EnvConfig, env_config_from_dict
+from cz150_marl.envs.config import FLIGHT_COMPUTER_LAYERS, EnvConfig, env_config_from_dict
 
 __all__ = ["AdversaryConfig", "ExampleConfig", "EvalConfig", "eval_config_from_dict"]
 
@@ -141,7 +141,7 @@ class EvalConfig:
             raise ValueError("nothing to evaluate: give runs=[...] and/or baselines=[...]")
         if len(self.example.pattern) != 2:
             raise ValueError("example.pattern must be [kappa, gamma]")
-        for key in ("protection", "integrator", "auto_trim", "anticipation"):
+        for key in FLIGHT_COMPUTER_LAYERS:
             if getattr(self, key) not in ("trained", "env"):
                 raise ValueError(f"{key} must be 'trained' or 'env', "
                                  f"got {getattr(self, key)!r}")
