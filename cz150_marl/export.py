@@ -984,19 +984,23 @@ def _path_integrator(env: Any) -> dict[str, Any] | None:
 
 
 def _turn_lead(env: Any) -> dict[str, Any] | None:
-    """Which segment's trim the flight computer feeds the graph (``env.turn_lead``;
-    docs/modelling.md, "Observations"), or None without the turn anticipation.
+    """Which segment's trim the flight computer feeds the graph (``env.turn_lead``, and
+    ``env.turn_blend``'s smoothed switch; docs/modelling.md, "Observations"), or None without
+    the turn anticipation.
     """
-    if not env.turn_lead:
+    if not (env.turn_lead or env.turn_blend):
         return None
-    return {
-        "applied": "before the graph, by the flight computer: the inputs taken from the "
-                   "segment's trim (the reference rates, roll, pitch and f_b inside the error "
-                   "channels, delta_cmd_ref, margin, kappa, gamma) are those of the segment at "
-                   "arc length s_k + lead_m, so each trim is switched in lead_m metres before "
-                   "its segment starts; the position and heading errors stay at s_k",
-        "lead_m": env.turn_lead,
-    }
+    applied = ("before the graph, by the flight computer: the inputs taken from the "
+               "segment's trim (the reference rates, roll, pitch and f_b inside the error "
+               "channels, delta_cmd_ref, margin, kappa, gamma) are those of the segment at "
+               "arc length s_k + lead_m, so each trim is switched in lead_m metres before "
+               "its segment starts; the position and heading errors stay at s_k")
+    if env.turn_blend:
+        applied += ("; within blend_m / 2 of a segment boundary (at s_k + lead_m) each of "
+                    "those trim quantities is the linear blend of the two segments' values, "
+                    "half of each at the boundary, so the switch is a ramp over blend_m "
+                    "metres instead of a step")
+    return {"applied": applied, "lead_m": env.turn_lead, "blend_m": env.turn_blend}
 
 
 def _auto_trim(env: Any) -> dict[str, Any] | None:

@@ -422,15 +422,39 @@ class PathBank:
         blended like the others; s = 0 is not (there is no segment before the first lap's
         S1). ``blend`` must be positive and at most the shortest segment's length.
         """
+        return self._blended(self.seg_state, pattern, s, blend)
+
+    def blended_trims(self, pattern: torch.Tensor, s: torch.Tensor, blend: float
+                      ) -> dict[str, torch.Tensor]:
+        """Every per-segment trim quantity blended across the boundaries as
+        :meth:`blended_state` blends the state: ``state`` (B, 16), ``delta_cmd`` (B, 4),
+        ``f_b`` (B, 3), ``kappa`` and ``gamma`` (B,).
+        """
+        kg = self._blended(self.seg_kg, pattern, s, blend)
+        return {"state": self._blended(self.seg_state, pattern, s, blend),
+                "delta_cmd": self._blended(self.seg_cmd, pattern, s, blend),
+                "f_b": self._blended(self.seg_fb, pattern, s, blend),
+                "kappa": kg[:, 0], "gamma": kg[:, 1]}
+
+    def blended_command(self, pattern: torch.Tensor, s: torch.Tensor, blend: float
+                        ) -> torch.Tensor:
+        """The segments' trim commands (B, 4) blended as :meth:`blended_trims` blends them."""
+        return self._blended(self.seg_cmd, pattern, s, blend)
+
+    def _blended(self, table: torch.Tensor, pattern: torch.Tensor, s: torch.Tensor,
+                 blend: float) -> torch.Tensor:
+        """Rows of a per-segment ``table`` (P, n_seg, D) at arc lengths s (B,), blended
+        linearly over ``blend`` metres centred on each boundary (:meth:`blended_state`).
+        """
         second, seg, since, until = self._segment_at(pattern, s)
         n_seg = self.seg_starts.shape[1]
         # weight of the previous / next segment: 1/2 at the boundary, 0 at blend / 2 from it
         w_prev = (0.5 - since / blend).clamp(min=0.0)
         w_prev = torch.where((seg == 0) & ~second, torch.zeros_like(w_prev), w_prev)
         w_next = (0.5 - until / blend).clamp(min=0.0)
-        prev = self.seg_state[pattern, (seg - 1) % n_seg]
-        nxt = self.seg_state[pattern, (seg + 1) % n_seg]
-        own = self.seg_state[pattern, seg]
+        prev = table[pattern, (seg - 1) % n_seg]
+        nxt = table[pattern, (seg + 1) % n_seg]
+        own = table[pattern, seg]
         w_prev, w_next = w_prev.unsqueeze(-1), w_next.unsqueeze(-1)
         return (1.0 - w_prev - w_next) * own + w_prev * prev + w_next * nxt
 

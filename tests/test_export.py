@@ -30,7 +30,8 @@ RECIPE_OBS = ("env.integral_channels=[V_r,cross,down]", "env.integral_scale=[2.0
               "env.obs_squash=softsign", "env.air_data=true", "env.alpha_limiter=true",
               "env.speed_protection=true", "env.path_integrator=true", "env.path_preview=true",
               "env.auto_trim=true", "env.auto_trim_channels=[dA,dR]", "env.bank_limiter=true",
-              "env.pitch_limiter=true", "env.wind_reference=full", "env.turn_lead=8.0")
+              "env.pitch_limiter=true", "env.wind_reference=full", "env.turn_lead=8.0",
+              "env.turn_blend=16.0")
 
 
 def _need_deploy() -> None:
@@ -195,6 +196,7 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert "ground course error" in side["input"]["channels"][6]["description"]
     assert "wind-corrected" in side["input"]["channels"][4]["description"]
     assert side["turn_lead"]["lead_m"] == 8.0 and "s_k + lead_m" in side["turn_lead"]["applied"]
+    assert side["turn_lead"]["blend_m"] == 16.0 and "blend_m" in side["turn_lead"]["applied"]
     trim = side["auto_trim"]
     assert trim["channels"] == ["dA", "dR"] and trim["tau_s"] == 5.0
     assert set(trim["limit"]) == {"dA", "dR"} and "b_(k+1)" in trim["law"]

@@ -240,6 +240,13 @@ class EnvConfig:
             reported ``tracking_error``, the reward and the termination keep the reference
             at s. At most the shortest segment (docs/modelling.md, "Observations";
             docs/learning.md, section 5, "Turn anticipation").
+        turn_blend: a smoothed switch in the flight computer [m] (0, off, by default): the
+            segment trims the aircraft flies by (the same ones ``turn_lead`` moves) are the
+            linear blend of the two adjacent segments' trims over this arc length, centred on
+            each boundary (moved ``turn_lead`` ahead), instead of a step; geometric
+            references, the adversary, the reward and the termination are unchanged. At most
+            the shortest segment (docs/modelling.md, "Observations"; docs/learning.md,
+            section 5, "A blended switch in the flight computer").
         path_preview: the aircraft also observes the flight plan's next segment (off by
             default, as the paper): its kappa / 0.02 and gamma / 0.21 and the arc length to
             its start divided by ``preview_scale`` [m], channels ``next_kappa``,
@@ -318,6 +325,7 @@ class EnvConfig:
     pitch_limit_gain: float = 4.0
     wind_reference: str = "off"
     turn_lead: float = 0.0
+    turn_blend: float = 0.0
     path_preview: bool = False
     preview_scale: float = PREVIEW_SCALE
     oracle_delta_c: bool = False
@@ -374,10 +382,12 @@ class EnvConfig:
         _check_bool("speed_protection", self.speed_protection)
         _check_positive("protect_airspeed", self.protect_airspeed)
         _check_positive("protect_airspeed_gain", self.protect_airspeed_gain)
-        if not (isinstance(self.turn_lead, (int, float)) and not isinstance(self.turn_lead, bool)
-                and math.isfinite(self.turn_lead) and self.turn_lead >= 0.0):
-            raise ValueError(f"env.turn_lead must be a finite arc length >= 0 [m], "
-                             f"got {self.turn_lead!r}")
+        for name in ("turn_lead", "turn_blend"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"env.{name} must be a finite arc length >= 0 [m], "
+                                 f"got {value!r}")
         _check_bool("path_preview", self.path_preview)
         _check_positive("preview_scale", self.preview_scale)
         _check_bool("oracle_delta_c", self.oracle_delta_c)
@@ -520,12 +530,13 @@ OBSERVATION_FIELDS = ("observation", "tracking_scale", "ground_velocity_scale",
                       "air_data", "air_data_scale", "integral_channels", "integral_tau",
                       "integral_mode", "integral_scale", "obs_squash", "path_integrator",
                       "path_integral_gain", "path_integral_limit", "path_preview",
-                      "preview_scale", "oracle_delta_c", "wind_reference", "turn_lead")
+                      "preview_scale", "oracle_delta_c", "wind_reference", "turn_lead",
+                      "turn_blend")
 #: The path-error integrator's settings (a part of the observation's on-board processing).
 INTEGRATOR_FIELDS = ("path_integrator", "path_integral_gain", "path_integral_limit")
 #: The turn anticipation's setting (which segment trims the aircraft's observation and action
 #: map read).
-ANTICIPATION_FIELDS = ("turn_lead",)
+ANTICIPATION_FIELDS = ("turn_lead", "turn_blend")
 #: The aircraft policy's whole interface: its observation and the action-to-command map
 #: (``action_half_range``). Like the observation, the map changes no random number: a trial
 #: flies the same world under any setting of these.

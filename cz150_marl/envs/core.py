@@ -29,7 +29,8 @@ trim_bias       (B, 4)       only with ``env.auto_trim``: the integrating trim's
 
 Step k (see :meth:`GameCore.step`): delta_cmd_k = clip(delta_cmd_ref(s_k) + a_k * half_range)
 (a_k clipped to [-1, 1] first unless ``clip_action=False``, the UIC's command-limits-only case;
-with ``env.turn_lead`` delta_cmd_ref is the trim at s_k + turn_lead,
+with ``env.turn_lead`` delta_cmd_ref is the trim at s_k + turn_lead, with ``env.turn_blend``
+blended across the boundaries,
 :meth:`GameCore.guidance_reference`) is queued, the delayed command is applied; Delta_C_k =
 the action b_k mapped onto the feasible interval after Delta_C_{k-1}
 (:mod:`cz150_marl.uncertainty`; Delta_C_0 is drawn at reset); the state is integrated by RK4
@@ -233,6 +234,14 @@ class GameCore:
         if self.turn_lead > self.bank.shortest_segment:
             raise ValueError(f"env.turn_lead must be at most the shortest segment "
                              f"({self.bank.shortest_segment:.1f} m), got {self.turn_lead!r}")
+        # a smoothed switch (env.turn_blend): those trims blended over this arc length at
+        # each boundary instead of stepped
+        self.turn_blend = float(cfg.turn_blend)
+        if self.turn_blend > self.bank.shortest_segment:
+            raise ValueError(f"env.turn_blend must be at most the shortest segment "
+                             f"({self.bank.shortest_segment:.1f} m), got {self.turn_blend!r}")
+        #: whether the aircraft flies by trims other than those at s (lead or blend)
+        self.anticipating = bool(self.turn_lead or self.turn_blend)
         # the integrating trim: b += dt / tau (delta_cmd - delta_cmd_ref - b) on its channels
         self.auto_trim = bool(cfg.auto_trim)
         self._trim_gain = torch.tensor(
@@ -582,8 +591,14 @@ class GameCore:
         """
         if ref is None:
             ref = self.bank.lookup(pattern, s)
-        if not self.turn_lead:
+        if not self.anticipating:
             return ref
+        if self.turn_blend:
+            ahead = self.bank.blended_trims(pattern, s + self.turn_lead, self.turn_blend)
+            return PathLookup(position=ref.position, psi=ref.psi, course=ref.course,
+                              tangent=ref.tangent,
+                              segment=self.bank.lookup(pattern, s + self.turn_lead).segment,
+                              **ahead)
         ahead = self.bank.lookup(pattern, s + self.turn_lead)
         return PathLookup(position=ref.position, psi=ref.psi, course=ref.course,
                           tangent=ref.tangent, segment=ahead.segment, state=ahead.state,
@@ -592,9 +607,12 @@ class GameCore:
 
     def delta_cmd_ref(self, pattern: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
         """delta_cmd_ref (B, 4), the trim command the action map is centred on: the segment's
-        at s, with ``env.turn_lead`` at s + turn_lead (:meth:`guidance_reference`'s, without
-        looking up the geometric reference the command does not need).
+        at s, with ``env.turn_lead`` at s + turn_lead, with ``env.turn_blend`` blended
+        (:meth:`guidance_reference`'s, without looking up the geometric reference the
+        command does not need).
         """
+        if self.turn_blend:
+            return self.bank.blended_command(pattern, s + self.turn_lead, self.turn_blend)
         return self.bank.lookup(pattern, s + self.turn_lead).delta_cmd
 
     def _anticipated(self, err: torch.Tensor, ref: Any, guide: Any) -> torch.Tensor:
@@ -652,13 +670,13 @@ class GameCore:
         err, _, ref = self._errors(state, noisy=True)
         e = self.scaled_errors(err)
         guide = self.guidance_reference(state["pattern"], state["s"], ref)
-        own = self._anticipated(err, ref, guide) if self.turn_lead else err
+        own = self._anticipated(err, ref, guide) if self.anticipating else err
         if self.wind_observed:
             own = self.wind_referenced(own, state, guide, noisy=True,
                                        course=self._wind_course_observed)
         g = self.guidance_error(own, state)
         e_air = (self.scaled_errors(g) if (self.path_integrator or self.wind_observed
-                                           or self.turn_lead) else e)
+                                           or self.anticipating) else e)
         cmd_prev = state["cmd_prev"]
         margin = self.margin(cmd_prev, guide.delta_cmd)
         parts = [
@@ -670,7 +688,7 @@ class GameCore:
             (guide.gamma / GAMMA_SCALE).unsqueeze(-1),
         ]
         extra = {}
-        if self.wind_observed or self.turn_lead:
+        if self.wind_observed or self.anticipating:
             extra["aircraft_error"] = own
         if self.path_integrator:
             extra["path_bias"] = state["path_bias"]
@@ -736,7 +754,7 @@ class GameCore:
         trims ahead (:meth:`guidance_reference`), else ``obs["tracking_error"]`` (the trim
         reference at s, which the adversary and fixed controllers always read).
         """
-        return (obs["aircraft_error"] if (self.wind_observed or self.turn_lead)
+        return (obs["aircraft_error"] if (self.wind_observed or self.anticipating)
                 else obs["tracking_error"])
 
     def zero_info(self, b: int) -> dict[str, torch.Tensor]:

@@ -131,6 +131,8 @@ class Cz150ParallelEnv(ParallelEnv):
     margin, kappa, gamma), and the action map's delta_cmd_ref, L metres of arc length ahead
     of the virtual vehicle: each trim is switched in L metres before its segment (turn
     anticipation); the heading and position channels and the adversary's stay at s.
+    ``turn_blend=L`` (metres, 0 by default) makes that switch a ramp: within L / 2 of each
+    boundary those trim quantities are the linear blend of the two segments' values.
     ``path_preview=True`` (off by default) appends three last channels, after the air data:
     the flight plan's next segment, ``next_kappa`` [1/m] (scale 0.02), ``next_gamma`` [rad]
     (scale 0.21) and ``to_next``, the arc length to its start [m] (scale ``preview_scale``,

@@ -94,7 +94,8 @@ class EvalConfig:
         auto_trim: the same choice for the integrating trim (``env.auto_trim``,
             ``env.auto_trim_tau``, ``env.auto_trim_channels``): ``trained`` (default) or
             ``env``; such controllers are labelled ``+ trim`` in the tables.
-        anticipation: the same choice for the turn anticipation (``env.turn_lead``):
+        anticipation: the same choice for the turn anticipation (``env.turn_lead``,
+            ``env.turn_blend``):
             ``trained`` (default) or ``env``; such controllers are labelled ``+ turn lead`` in
             the tables.
         adversary, example: nested configs. env, aircraft: evaluation environment.

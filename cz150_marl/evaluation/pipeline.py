@@ -88,7 +88,7 @@ _FLIGHT_COMPUTER = tuple(
         ("protection", "protection", lambda env: env.protected),
         ("integrator", "integrator", lambda env: env.path_integrator),
         ("auto_trim", "trim", lambda env: env.auto_trim),
-        ("anticipation", "turn lead", lambda env: env.turn_lead > 0)))
+        ("anticipation", "turn lead", lambda env: env.turn_lead > 0 or env.turn_blend > 0)))
 
 
 def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
