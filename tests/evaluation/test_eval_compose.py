@@ -52,7 +52,8 @@ def test_named_flight_computer_sets_its_layers_and_values(compose_conf):
               for f in FLIGHT_COMPUTER_LAYERS[layer]}
     changed = {f"env.{f}" for f in fields if getattr(cfg.env, f) != getattr(EvalConfig().env, f)}
     assert _changed(cfg, EvalConfig()) == {"protection", "integrator", "anticipation"} | changed
-    assert want["turn_lead"] == 8.0 and want["bank_limit_deg"] == 65.0
+    assert want["turn_lead"] == 8.0 and want["turn_blend"] == 16.0
+    assert want["bank_limit_deg"] == 65.0
     cfg = eval_config_from_dict(compose_conf("evaluate", "flight_computer=recommended",
                                              "env.turn_lead=10"))
     assert cfg.env.turn_lead == 10 and cfg.env.pitch_limiter
