@@ -586,8 +586,11 @@ class GameCore:
         """The reference the aircraft flies by: with ``env.turn_lead`` the reference at s
         (``ref``, looked up when None) with the segment trims (``segment``, ``state``,
         ``delta_cmd``, ``f_b``, ``kappa``, ``gamma``) of arc length s + turn_lead, so each
-        segment's trim is switched in turn_lead metres before its start; its geometric
-        entries (position, heading, course, tangent) stay at s. Without it, ``ref`` itself.
+        segment's trim is switched in turn_lead metres before its start; with
+        ``env.turn_blend`` those trims are blended across each boundary
+        (:meth:`~cz150_marl.paths.PathBank.blended_trims`; ``segment`` stays the one at
+        s + turn_lead). Its geometric entries (position, heading, course, tangent) stay at
+        s. Without either, ``ref`` itself.
         """
         if ref is None:
             ref = self.bank.lookup(pattern, s)
