@@ -145,6 +145,9 @@ def test_robust_preset_is_rarl_at_500_from_a_start(compose_conf):
         0.05, 1.0, 60.0)
 
 
+S100_SEEDS = (2, 3)
+
+
 def _t2_check():
     import importlib.util
 
@@ -155,23 +158,30 @@ def _t2_check():
     return module
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
-def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, seed):
+#: The shipped budget runs by split: (stages, run-name prefixes of stages 1-3, seeds).
+BUDGET_RUNS = [((150, 250, 100), ("budget_start", "budget_rarl", "budget500"), s)
+               for s in range(6)] + [
+    ((100, 300, 100), ("s100_start", "s100_rarl", "s100"), s) for s in S100_SEEDS]
+
+
+@pytest.mark.parametrize(("stages", "prefixes", "seed"), BUDGET_RUNS)
+def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, stages, prefixes, seed):
     """benchmarks/t2_check.py's three stages (500 iterations, T2's budget) compose to the
-    configs of the shipped budget runs (results/runs/budget_start_s<S>, budget_rarl_s<S>,
-    budget500_s<S>), which differ only in where their start was stored."""
+    configs of the shipped budget runs of each split (results/runs/budget_start_s<S>,
+    budget_rarl_s<S>, budget500_s<S> for 150 + 250 + 100; s100_start_s<S>, s100_rarl_s<S>,
+    s100_s<S> for 100 + 300 + 100), which differ only in where their start was stored."""
     t2 = _t2_check()
-    stages = t2.stage_commands(Path("/tmp/t2"), seed, (150, 250, 100))
-    names = (f"budget_start_s{seed}", f"budget_rarl_s{seed}", f"budget500_s{seed}")
+    commands = t2.stage_commands(Path("/tmp/t2"), seed, stages)
+    names = tuple(f"{prefix}_s{seed}" for prefix in prefixes)
     modes = []
-    for (_, overrides), name in zip(stages, names, strict=True):
+    for (_, overrides), name in zip(commands, names, strict=True):
         shipped = yaml.safe_load((CONF.parent / "results" / "runs" / name / "config.yaml")
                                  .read_text())
         cfg = run_config(compose_conf, *overrides)
         differ = changed(cfg, run_config_from_dict(shipped))
         assert differ <= {"train.init_from"}, (name, differ)
         modes.append((cfg.train.mode, cfg.train.n_iter))
-    assert modes == [("stochastic", 150), ("rarl", 250), ("rarl", 100)]
+    assert modes == [("stochastic", stages[0]), ("rarl", stages[1]), ("rarl", stages[2])]
     assert sum(n for _, n in modes) == t2.BUDGET
 
 
