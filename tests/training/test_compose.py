@@ -145,7 +145,7 @@ def test_robust_preset_is_rarl_at_500_from_a_start(compose_conf):
         0.05, 1.0, 60.0)
 
 
-S100_SEEDS = (2, 3)
+S100_SEEDS = (0, 1, 2, 3)
 
 
 def _t2_check():
@@ -158,7 +158,7 @@ def _t2_check():
     return module
 
 
-#: The shipped budget runs by split: (stages, run-name prefixes of stages 1-3, seeds).
+#: The shipped budget runs by split: (stages, run-name prefixes of stages 1-3, seed).
 BUDGET_RUNS = [((150, 250, 100), ("budget_start", "budget_rarl", "budget500"), s)
                for s in range(6)] + [
     ((100, 300, 100), ("s100_start", "s100_rarl", "s100"), s) for s in S100_SEEDS]
