@@ -422,41 +422,47 @@ class PathBank:
         blended like the others; s = 0 is not (there is no segment before the first lap's
         S1). ``blend`` must be positive and at most the shortest segment's length.
         """
-        return self._blended(self.seg_state, pattern, s, blend)
+        seg, w_prev, w_next = self._blend_weights(pattern, s, blend)
+        return self._mix(self.seg_state, pattern, seg, w_prev, w_next)
 
     def blended_trims(self, pattern: torch.Tensor, s: torch.Tensor, blend: float
                       ) -> dict[str, torch.Tensor]:
         """Every per-segment trim quantity blended across the boundaries as
         :meth:`blended_state` blends the state: ``state`` (B, 16), ``delta_cmd`` (B, 4),
-        ``f_b`` (B, 3), ``kappa`` and ``gamma`` (B,).
+        ``f_b`` (B, 3), ``kappa`` and ``gamma`` (B,), with the ``segment`` (B,) long at s.
         """
-        kg = self._blended(self.seg_kg, pattern, s, blend)
-        return {"state": self._blended(self.seg_state, pattern, s, blend),
-                "delta_cmd": self._blended(self.seg_cmd, pattern, s, blend),
-                "f_b": self._blended(self.seg_fb, pattern, s, blend),
+        seg, w_prev, w_next = self._blend_weights(pattern, s, blend)
+        kg = self._mix(self.seg_kg, pattern, seg, w_prev, w_next)
+        return {"segment": seg,
+                "state": self._mix(self.seg_state, pattern, seg, w_prev, w_next),
+                "delta_cmd": self._mix(self.seg_cmd, pattern, seg, w_prev, w_next),
+                "f_b": self._mix(self.seg_fb, pattern, seg, w_prev, w_next),
                 "kappa": kg[:, 0], "gamma": kg[:, 1]}
 
     def blended_command(self, pattern: torch.Tensor, s: torch.Tensor, blend: float
                         ) -> torch.Tensor:
         """The segments' trim commands (B, 4) blended as :meth:`blended_trims` blends them."""
-        return self._blended(self.seg_cmd, pattern, s, blend)
+        seg, w_prev, w_next = self._blend_weights(pattern, s, blend)
+        return self._mix(self.seg_cmd, pattern, seg, w_prev, w_next)
 
-    def _blended(self, table: torch.Tensor, pattern: torch.Tensor, s: torch.Tensor,
-                 blend: float) -> torch.Tensor:
-        """Rows of a per-segment ``table`` (P, n_seg, D) at arc lengths s (B,), blended
-        linearly over ``blend`` metres centred on each boundary (:meth:`blended_state`).
+    def _blend_weights(self, pattern: torch.Tensor, s: torch.Tensor, blend: float
+                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(segment (B,) long, weight of the previous and of the next segment (B, 1)) at arc
+        lengths s: 1/2 at a boundary, 0 from ``blend / 2`` away (:meth:`blended_state`).
         """
         second, seg, since, until = self._segment_at(pattern, s)
-        n_seg = self.seg_starts.shape[1]
-        # weight of the previous / next segment: 1/2 at the boundary, 0 at blend / 2 from it
         w_prev = (0.5 - since / blend).clamp(min=0.0)
         w_prev = torch.where((seg == 0) & ~second, torch.zeros_like(w_prev), w_prev)
         w_next = (0.5 - until / blend).clamp(min=0.0)
+        return seg, w_prev.unsqueeze(-1), w_next.unsqueeze(-1)
+
+    def _mix(self, table: torch.Tensor, pattern: torch.Tensor, seg: torch.Tensor,
+             w_prev: torch.Tensor, w_next: torch.Tensor) -> torch.Tensor:
+        """Rows of a per-segment ``table`` (P, n_seg, D) mixed with the neighbours' rows."""
+        n_seg = self.seg_starts.shape[1]
         prev = table[pattern, (seg - 1) % n_seg]
         nxt = table[pattern, (seg + 1) % n_seg]
-        own = table[pattern, seg]
-        w_prev, w_next = w_prev.unsqueeze(-1), w_next.unsqueeze(-1)
-        return (1.0 - w_prev - w_next) * own + w_prev * prev + w_next * nxt
+        return (1.0 - w_prev - w_next) * table[pattern, seg] + w_prev * prev + w_next * nxt
 
     @property
     def shortest_segment(self) -> float:

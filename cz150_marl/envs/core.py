@@ -599,9 +599,7 @@ class GameCore:
         if self.turn_blend:
             ahead = self.bank.blended_trims(pattern, s + self.turn_lead, self.turn_blend)
             return PathLookup(position=ref.position, psi=ref.psi, course=ref.course,
-                              tangent=ref.tangent,
-                              segment=self.bank.lookup(pattern, s + self.turn_lead).segment,
-                              **ahead)
+                              tangent=ref.tangent, **ahead)
         ahead = self.bank.lookup(pattern, s + self.turn_lead)
         return PathLookup(position=ref.position, psi=ref.psi, course=ref.course,
                           tangent=ref.tangent, segment=ahead.segment, state=ahead.state,

@@ -23,16 +23,6 @@ def cores() -> tuple[GameCore, GameCore, GameCore]:
             GameCore(EnvConfig(turn_lead=LEAD, **OPTS)), GameCore(EnvConfig(**OPTS)))
 
 
-def test_bad_turn_blend_raises_and_the_blend_is_part_of_the_interface() -> None:
-    for bad in (-1.0, float("nan"), float("inf"), True):
-        with pytest.raises(ValueError, match="turn_blend"):
-            EnvConfig(turn_blend=bad)
-    with pytest.raises(ValueError, match="turn_blend must be at most the shortest segment"):
-        GameCore(EnvConfig(turn_blend=150.0))
-    assert EnvConfig(turn_blend=BLEND).interface_key() != EnvConfig().interface_key()
-    assert "turn_blend" in EnvConfig().interface_differences(EnvConfig(turn_blend=BLEND))
-
-
 def test_away_from_the_boundaries_the_blend_changes_nothing(cores) -> None:
     blend, lead, _ = cores
     state = state_on_path(blend, blend.bank.seg_starts[:, 1] + 40.0, OFF)

@@ -23,14 +23,17 @@ def cores() -> tuple[GameCore, GameCore]:
     return GameCore(EnvConfig(turn_lead=LEAD, **OPTS)), GameCore(EnvConfig(**OPTS))
 
 
-def test_bad_turn_lead_raises_and_the_lead_is_part_of_the_interface() -> None:
+@pytest.mark.parametrize("name", ["turn_lead", "turn_blend"])
+def test_bad_lead_or_blend_raises_and_it_is_part_of_the_interface(name) -> None:
+    """Both anticipation settings (the lead, and test_turn_blend.py's blend) are arc lengths
+    checked alike and part of the aircraft interface."""
     for bad in (-1.0, float("nan"), float("inf"), True):
-        with pytest.raises(ValueError, match="turn_lead"):
-            EnvConfig(turn_lead=bad)
-    with pytest.raises(ValueError, match="turn_lead must be at most the shortest segment"):
-        GameCore(EnvConfig(turn_lead=150.0))
-    assert EnvConfig(turn_lead=LEAD).interface_key() != EnvConfig().interface_key()
-    assert "turn_lead" in EnvConfig().interface_differences(EnvConfig(turn_lead=LEAD))
+        with pytest.raises(ValueError, match=name):
+            EnvConfig(**{name: bad})
+    with pytest.raises(ValueError, match=f"{name} must be at most the shortest segment"):
+        GameCore(EnvConfig(**{name: 150.0}))
+    assert EnvConfig(**{name: LEAD}).interface_key() != EnvConfig().interface_key()
+    assert name in EnvConfig().interface_differences(EnvConfig(**{name: LEAD}))
 
 
 def test_mid_segment_the_game_is_unchanged(cores) -> None:
