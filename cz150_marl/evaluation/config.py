@@ -95,9 +95,9 @@ class EvalConfig:
             ``env.auto_trim_tau``, ``env.auto_trim_channels``): ``trained`` (default) or
             ``env``; such controllers are labelled ``+ trim`` in the tables.
         anticipation: the same choice for the turn anticipation (``env.turn_lead``,
-            ``env.turn_blend``):
-            ``trained`` (default) or ``env``; such controllers are labelled ``+ turn lead`` in
-            the tables.
+            ``env.turn_blend``): ``trained`` (default) or ``env``; such controllers are
+            labelled ``+ turn anticipation`` in the tables (shipped evaluations made before
+            the blend existed say ``+ turn lead``).
         adversary, example: nested configs. env, aircraft: evaluation environment.
 
     """

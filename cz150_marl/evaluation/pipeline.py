@@ -88,14 +88,14 @@ _FLIGHT_COMPUTER = tuple(
         ("protection", "protection", lambda env: env.protected),
         ("integrator", "integrator", lambda env: env.path_integrator),
         ("auto_trim", "trim", lambda env: env.auto_trim),
-        ("anticipation", "turn lead", lambda env: env.turn_lead > 0 or env.turn_blend > 0)))
+        ("anticipation", "turn anticipation", lambda env: env.turn_lead > 0 or env.turn_blend > 0)))
 
 
 def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
     """The evaluation env with the aircraft interface controller c was trained with (with
     ``protection=env`` the evaluation env's envelope protection instead of its own, with
     ``integrator=env`` its path-error integrator, with ``auto_trim=env`` its integrating trim,
-    with ``anticipation=env`` its turn lead).
+    with ``anticipation=env`` its turn lead and blend).
     """
     trained = c.info.get("env") if c.kind == "rl" else None
     if trained is None:

@@ -41,7 +41,8 @@ def test_protection_value_is_checked() -> None:
 @pytest.mark.parametrize(("option", "env", "tag"), [
     ("integrator", {"path_integrator": True, "path_integral_gain": 2.0}, "+ integrator"),
     ("auto_trim", {"auto_trim": True, "auto_trim_tau": 0.5}, "+ trim"),
-    ("anticipation", {"turn_lead": 99.0}, "+ turn lead"),  # within 1 m of a tight turn
+    ("anticipation", {"turn_lead": 99.0}, "+ turn anticipation"),  # within 1 m of a tight turn
+    ("anticipation", {"turn_lead": 49.0, "turn_blend": 100.0}, "+ turn anticipation"),
 ])
 def test_layer_from_the_env_is_flown_and_labelled(smoke_run, tmp_path, option, env,
                                                   tag) -> None:
