@@ -1,8 +1,9 @@
 """T2 at its budget: the robust recipe in 500 iterations, then the T2 trials.
 
 Trains the robust recipe's three stages (docs/learning.md, section 3) with their iterations
-cut to T2's budget of 500 (by default 150 stochastic + 250 RARL + 100 RARL with the
-integrating trim; every iteration at the paper's 16,384 samples per phase, and a stochastic
+cut to T2's budget of 500 (by default 50 stochastic + 350 RARL + 100 RARL with the
+integrating trim, the best split measured, docs/learning.md, section 5, "Where the budget's
+iterations go"; every iteration at the paper's 16,384 samples per phase, and a stochastic
 iteration has one phase where a RARL iteration has two), then flies the stage-3 policy with
 the recommended flight computer (``evaluate.py flight_computer=recommended``) on T2's 1000
 test trials per condition (seeds 1,000,000 on, the evaluation adversary trained against the
@@ -19,7 +20,7 @@ the finished ones (``train.py`` resumes from ``checkpoints/last.pt``).
 Usage:
     python benchmarks/t2_check.py --run-dir outputs/t2_s0 --seed 0 [--json]
     python benchmarks/t2_check.py --run-dir outputs/t2_s0 --skip-train      # evaluate only
-    python benchmarks/t2_check.py --run-dir outputs/t2_s0 --stages 150 150 200
+    python benchmarks/t2_check.py --run-dir outputs/t2_s0 --stages 150 250 100   # another split
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--run-dir", type=Path, required=True,
                     help="where the three stages go (stage1/, stage2/, stage3/)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--stages", type=int, nargs=3, default=(150, 250, 100),
+    ap.add_argument("--stages", type=int, nargs=3, default=(50, 350, 100),
                     metavar=("STOCHASTIC", "RARL", "TRIM"),
                     help="iterations of the three stages (their sum is T2's budget, 500)")
     ap.add_argument("--trials", type=int, default=1000, help="trials per condition")

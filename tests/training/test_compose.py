@@ -146,6 +146,7 @@ def test_robust_preset_is_rarl_at_500_from_a_start(compose_conf):
 
 
 S100_SEEDS = (0, 1, 2, 3)
+S50_SEEDS = (0, 1, 2, 3, 4, 5)
 
 
 def _t2_check():
@@ -161,7 +162,8 @@ def _t2_check():
 #: The shipped budget runs by split: (stages, run-name prefixes of stages 1-3, seed).
 BUDGET_RUNS = [((150, 250, 100), ("budget_start", "budget_rarl", "budget500"), s)
                for s in range(6)] + [
-    ((100, 300, 100), ("s100_start", "s100_rarl", "s100"), s) for s in S100_SEEDS]
+    ((100, 300, 100), ("s100_start", "s100_rarl", "s100"), s) for s in S100_SEEDS] + [
+    ((50, 350, 100), ("s50_start", "s50_rarl", "s50"), s) for s in S50_SEEDS]
 
 
 @pytest.mark.parametrize(("stages", "prefixes", "seed"), BUDGET_RUNS)
@@ -169,7 +171,8 @@ def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, stages, prefi
     """benchmarks/t2_check.py's three stages (500 iterations, T2's budget) compose to the
     configs of the shipped budget runs of each split (results/runs/budget_start_s<S>,
     budget_rarl_s<S>, budget500_s<S> for 150 + 250 + 100; s100_start_s<S>, s100_rarl_s<S>,
-    s100_s<S> for 100 + 300 + 100), which differ only in where their start was stored."""
+    s100_s<S> for 100 + 300 + 100; s50_start_s<S>, s50_rarl_s<S>, s50_s<S> for 50 + 350 + 100),
+    which differ only in where their start was stored."""
     t2 = _t2_check()
     commands = t2.stage_commands(Path("/tmp/t2"), seed, stages)
     names = tuple(f"{prefix}_s{seed}" for prefix in prefixes)
