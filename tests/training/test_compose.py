@@ -145,10 +145,6 @@ def test_robust_preset_is_rarl_at_500_from_a_start(compose_conf):
         0.05, 1.0, 60.0)
 
 
-S100_SEEDS = (0, 1, 2, 3)
-S50_SEEDS = (0, 1, 2, 3, 4, 5)
-
-
 def _t2_check():
     import importlib.util
 
@@ -159,11 +155,12 @@ def _t2_check():
     return module
 
 
-#: The shipped budget runs by split: (stages, run-name prefixes of stages 1-3, seed).
-BUDGET_RUNS = [((150, 250, 100), ("budget_start", "budget_rarl", "budget500"), s)
-               for s in range(6)] + [
-    ((100, 300, 100), ("s100_start", "s100_rarl", "s100"), s) for s in S100_SEEDS] + [
-    ((50, 350, 100), ("s50_start", "s50_rarl", "s50"), s) for s in S50_SEEDS]
+#: The shipped budget runs by split: stages -> (run-name prefixes of stages 1-3, seeds).
+BUDGET_SPLITS = {(150, 250, 100): (("budget_start", "budget_rarl", "budget500"), range(6)),
+                 (100, 300, 100): (("s100_start", "s100_rarl", "s100"), range(4)),
+                 (50, 350, 100): (("s50_start", "s50_rarl", "s50"), range(6))}
+BUDGET_RUNS = [(stages, prefixes, seed) for stages, (prefixes, seeds) in BUDGET_SPLITS.items()
+               for seed in seeds]
 
 
 @pytest.mark.parametrize(("stages", "prefixes", "seed"), BUDGET_RUNS)
