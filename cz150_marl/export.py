@@ -938,6 +938,14 @@ def _envelope_protection(env: Any) -> dict[str, Any] | None:
                    "radians(pitch_limit_deg))), floored at delta_min; theta_m the measured "
                    "pitch [rad]; after the alpha limiter",
             "pitch_limit_deg": env.pitch_limit_deg, "gain_rad_per_rad": env.pitch_limit_gain}
+    if env.attitude_lead:
+        out["attitude_lead"] = {
+            "applied": "phi_m and theta_m in the bank and pitch limiters' laws are the "
+                       "attitude predicted lead_s ahead: (phi_m, theta_m) + lead_s * (phi_dot, "
+                       "theta_dot), the Euler angle rates of the measured body rates (p, q, r) "
+                       "and attitude: phi_dot = p + tan(theta_m) (q sin(phi_m) + r "
+                       "cos(phi_m)), theta_dot = q cos(phi_m) - r sin(phi_m)",
+            "lead_s": env.attitude_lead}
     return out
 
 

@@ -188,6 +188,7 @@ def test_export_parity_and_sidecar(exported, run_dir):
     assert prot["bank_limiter"]["bank_limit_deg"] == 60.0
     assert "centre" not in prot["bank_limiter"]  # about delta_A_ref (bank_limit_trimmed off)
     assert prot["pitch_limiter"]["pitch_limit_deg"] == 40.0
+    assert "attitude_lead" not in prot  # the run's limiters have no lead
     integ = side["path_integrator"]
     assert integ["gain_per_s"] == 0.05 and integ["limit_m"] == 10.0 and integ["dt_s"] == 0.04
     assert "path integrator" in side["input"]["channels"][8]["description"]
@@ -240,7 +241,8 @@ def test_export_without_pwm_with_flight_computer_overrides(run_dir, tmp_path, ca
 
     out = tmp_path / "plain.onnx"
     fc = E.flight_computer_overrides(["turn_lead=4", "env.bank_limit_deg=65",
-                                      "bank_limit_gain=1.5", "alpha_limiter=false"])
+                                      "bank_limit_gain=1.5", "alpha_limiter=false",
+                                      "attitude_lead=0.3"])
     res = E.export(run_dir, out=out, pwm=False, n_parity=256, verbose=False,
                    flight_computer=fc)
     model = onnx.load(str(out))
@@ -249,15 +251,17 @@ def test_export_without_pwm_with_flight_computer_overrides(run_dir, tmp_path, ca
     side = json.loads(out.with_suffix(".json").read_text())
     assert side["flight_computer"]["overrides"] == {"turn_lead": 4.0, "bank_limit_deg": 65.0,
                                                     "bank_limit_gain": 1.5,
-                                                    "alpha_limiter": False}
+                                                    "alpha_limiter": False,
+                                                    "attitude_lead": 0.3}
     assert side["flight_computer"]["trained"] == {"turn_lead": 8.0, "bank_limit_deg": 60.0,
                                                   "bank_limit_gain": 2.0,
-                                                  "alpha_limiter": True}
+                                                  "alpha_limiter": True, "attitude_lead": 0.0}
     assert side["turn_lead"]["lead_m"] == 4.0
     prot = side["envelope_protection"]
     assert "alpha_limiter" not in prot and "speed_protection" in prot
     assert prot["bank_limiter"]["bank_limit_deg"] == 65.0
     assert prot["bank_limiter"]["gain_rad_per_rad"] == 1.5
+    assert prot["attitude_lead"]["lead_s"] == 0.3  # the limiters' lead, flown, not trained
     # the weights' run is still named by its trained config
     assert side["source"]["config_hash"] == E.load_run(run_dir).config_hash
     spec = importlib.util.spec_from_file_location("fly_onnx", ROOT / "examples" / "fly_onnx.py")

@@ -192,6 +192,13 @@ class EnvConfig:
             * (theta_m - radians(pitch_limit_deg)) (positive elevator pitches nose down), and
             nose down at or below the mirror image (docs/learning.md, section 5, "A pitch
             limiter").
+        attitude_lead: the bank and pitch limiters' lead time T [s] (0, the default: none):
+            they act on the attitude predicted T seconds ahead from the gyros, phi_m + T
+            phi_dot_m and theta_m + T theta_dot_m (the Euler angle rates of the measured body
+            rates and attitude), so a fast roll or pitch towards a limit meets the protection
+            before the angle does, while a steady bank or pitch is bounded as without it;
+            needs ``bank_limiter`` or ``pitch_limiter`` (docs/learning.md, section 5, "A lead
+            on the attitude limiters").
         path_integrator: integral action on the path error in the flight computer (off by
             default, as the paper): the cross-track and down error channels the aircraft
             observes are the measured errors plus a bias b, b_k+1 = clip(b_k + dt *
@@ -323,6 +330,7 @@ class EnvConfig:
     pitch_limiter: bool = False
     pitch_limit_deg: float = 40.0
     pitch_limit_gain: float = 4.0
+    attitude_lead: float = 0.0
     wind_reference: str = "off"
     turn_lead: float = 0.0
     turn_blend: float = 0.0
@@ -406,6 +414,12 @@ class EnvConfig:
             raise ValueError(f"env.pitch_limit_deg must be in (0, 60) degrees (the pitch "
                              f"termination limit), got {self.pitch_limit_deg!r}")
         _check_positive("pitch_limit_gain", self.pitch_limit_gain)
+        if not (isinstance(self.attitude_lead, (int, float)) and 0.0 <= self.attitude_lead <= 2.0):
+            raise ValueError(f"env.attitude_lead must be in [0, 2] seconds, "
+                             f"got {self.attitude_lead!r}")
+        if self.attitude_lead and not (self.bank_limiter or self.pitch_limiter):
+            raise ValueError("env.attitude_lead is the bank and pitch limiters' lead: it needs "
+                             "env.bank_limiter or env.pitch_limiter on")
         _check_bool("bank_limit_trimmed", self.bank_limit_trimmed)
         _check_positive("bank_limit_gain", self.bank_limit_gain)
         _check_bool("auto_trim", self.auto_trim)
@@ -545,7 +559,7 @@ ANTICIPATION_FIELDS = ("turn_lead", "turn_blend")
 PROTECTION_FIELDS = ("alpha_limiter", "alpha_limit_deg", "alpha_limit_gain", "speed_protection",
                      "protect_airspeed", "protect_airspeed_gain", "bank_limiter",
                      "bank_limit_deg", "bank_limit_gain", "bank_limit_trimmed", "pitch_limiter",
-                     "pitch_limit_deg", "pitch_limit_gain")
+                     "pitch_limit_deg", "pitch_limit_gain", "attitude_lead")
 #: The integrating trim's settings (a layer on the command, between the policy and the floors).
 AUTO_TRIM_FIELDS = ("auto_trim", "auto_trim_tau", "auto_trim_channels", "auto_trim_limit")
 INTERFACE_FIELDS = (*OBSERVATION_FIELDS, "action_half_range", *PROTECTION_FIELDS,

@@ -76,7 +76,7 @@ from cz150_marl.paths import PathBank, PathLookup, default_patterns
 from cz150_marl.physics import command_limits, loads, rk4_step
 from cz150_marl.physics import state as S
 from cz150_marl.physics.airdata import air_data as _air_data
-from cz150_marl.physics.airdata import body_to_ned
+from cz150_marl.physics.airdata import body_to_ned, euler_rates
 from cz150_marl.physics.dynamics import relative_velocity
 from cz150_marl.uncertainty import UncertaintyProcess
 
@@ -830,7 +830,9 @@ class GameCore:
         way from the measured roll (a floor in right bank, a ceiling in left bank; the
         attitude sensor's draw), about delta_A,ref + b with ``env.bank_limit_trimmed`` and the
         integrating trim; ``env.pitch_limiter`` bounds the elevator the same way from the
-        measured pitch (after the alpha limiter's floor); unchanged with all off.
+        measured pitch (after the alpha limiter's floor); with ``env.attitude_lead`` both act on
+        the attitude predicted that far ahead (:meth:`_limited_attitude`); unchanged with all
+        off.
         """
         if not self.cfg.protected:
             return cmd
@@ -850,18 +852,35 @@ class GameCore:
             floor = (ref_cmd[:, 3] - self.action_half[3]
                      + self.cfg.protect_airspeed_gain * (self.cfg.protect_airspeed - va))
             parts[3] = torch.minimum(torch.maximum(parts[3], floor), self.cmd_max[3])
+        if self.cfg.bank_limiter or self.cfg.pitch_limiter:
+            attitude = self._limited_attitude(state, sensor)
         if self.cfg.bank_limiter:
-            phi = state["x"][:, S.EULER][:, 0] + sensor[:, D.SENSOR_ROLL_PITCH][:, 0]
+            phi = attitude[:, 0]
             centre = ref_cmd[:, 1]
             if self.cfg.bank_limit_trimmed and self.auto_trim:
                 centre = centre + state["trim_bias"][:, 1]  # zero off the trim's channels
             parts[1] = self._attitude_bound(parts[1], 1, phi, centre, self._bank_limit,
                                             self.cfg.bank_limit_gain)
         if self.cfg.pitch_limiter:
-            theta = state["x"][:, S.EULER][:, 1] + sensor[:, D.SENSOR_ROLL_PITCH][:, 1]
-            parts[0] = self._attitude_bound(parts[0], 0, theta, ref_cmd[:, 0],
+            parts[0] = self._attitude_bound(parts[0], 0, attitude[:, 1], ref_cmd[:, 0],
                                             self._pitch_limit, self.cfg.pitch_limit_gain)
         return torch.stack(parts, dim=-1)
+
+    def _limited_attitude(self, state: dict[str, torch.Tensor], sensor: torch.Tensor
+                          ) -> torch.Tensor:
+        """The (roll, pitch) (B, 2) [rad] the bank and pitch limiters act on: the measured
+        attitude, and with ``env.attitude_lead`` T > 0 the attitude predicted T seconds ahead,
+        (phi_m, theta_m) + T (phi_dot, theta_dot) from the measured body rates
+        (:func:`~cz150_marl.physics.airdata.euler_rates`; ``sensor`` the step's draw).
+        """
+        euler = state["x"][:, S.EULER]
+        measured = euler[:, :2] + sensor[:, D.SENSOR_ROLL_PITCH]
+        lead = self.cfg.attitude_lead
+        if not lead:
+            return measured
+        angles = torch.cat((measured, euler[:, 2:]), dim=-1)
+        rates = euler_rates(angles, state["x"][:, S.RATES] + sensor[:, D.SENSOR_RATES])
+        return measured + lead * rates[:, :2]
 
     def _attitude_bound(self, cmd: torch.Tensor, k: int, angle: torch.Tensor,
                         centre: torch.Tensor, limit: float, gain: float) -> torch.Tensor:

@@ -10,7 +10,7 @@ import torch
 
 from cz150_marl.disturbances import DisturbanceConfig
 from cz150_marl.envs import EnvConfig, GameCore
-from cz150_marl.physics.airdata import air_data
+from cz150_marl.physics.airdata import air_data, euler_rates
 from cz150_marl.physics.dynamics import relative_velocity
 
 F64 = torch.float64
@@ -250,3 +250,49 @@ def test_pitch_limiter_bounds_the_elevator_in_both_directions() -> None:
         EnvConfig(pitch_limit_gain=0.0)
     assert EnvConfig(pitch_limiter=True).protected
     assert EnvConfig(pitch_limiter=True).interface_key() != EnvConfig().interface_key()
+
+
+def test_attitude_lead_bounds_the_predicted_attitude() -> None:
+    """``env.attitude_lead`` T: the bank and pitch limiters bound the attitude predicted T
+    seconds ahead, (phi, theta) + T (phi_dot, theta_dot) from the body rates. Without rates
+    that is the plain limiters' bound; rolling or pitching towards a limit, the bound comes
+    earlier, and away from it later."""
+    common = dict(bank_limiter=True, bank_limit_deg=40.0, bank_limit_gain=3.0,
+                  pitch_limiter=True, pitch_limit_deg=30.0, pitch_limit_gain=3.0)
+    plain, led = _core(**common), _core(attitude_lead=0.4, **common)
+    n = 32
+    state = plain.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
+    x = state["x"].clone()
+    x[:, 6] = torch.linspace(-math.radians(70.0), math.radians(70.0), n, dtype=F64)
+    x[:, 7] = torch.linspace(math.radians(50.0), -math.radians(50.0), n, dtype=F64)
+    x[:, 9:12] = 0.0
+    state["x"] = x
+    gen = torch.Generator().manual_seed(8)
+    acts = (-torch.ones(n, 4, dtype=F64), torch.ones(n, 4, dtype=F64),
+            2 * torch.rand(n, 4, generator=gen, dtype=F64) - 1)
+    for a in acts:  # no body rates: no lead
+        torch.testing.assert_close(led.command(state, a), plain.command(state, a))
+    rates = torch.empty(n, 3, dtype=F64).uniform_(-1.0, 1.0, generator=gen)
+    x[:, 9:12] = rates
+    state["x"] = x
+    ahead = x[:, 6:8] + 0.4 * euler_rates(x[:, 6:9], rates)[:, :2]
+    moved = dict(state, x=torch.cat((x[:, :6], ahead, x[:, 8:]), dim=-1))
+    for a in acts:  # the led limiters are the plain ones on the predicted attitude
+        cmd = led.command(state, a)
+        expect = plain.command(moved, a)
+        torch.testing.assert_close(cmd[:, :2], expect[:, :2])
+        torch.testing.assert_close(cmd[:, 2:], plain.command(state, a)[:, 2:])
+    # rolling right at 1 rad/s from 30 deg of right bank: led, a full right-roll command is
+    # bounded already (predicted 53 deg), plain not yet
+    x[:, 6], x[:, 7], x[:, 9:12] = math.radians(30.0), 0.0, 0.0
+    x[:, 9] = 1.0
+    state["x"] = x
+    right = -torch.ones(n, 4, dtype=F64)
+    assert (led.command(state, right)[:, 1] > plain.command(state, right)[:, 1] + 0.1).all()
+    for bad in (-0.1, 2.5, float("nan")):
+        with pytest.raises(ValueError, match="attitude_lead must be"):
+            EnvConfig(bank_limiter=True, attitude_lead=bad)
+    with pytest.raises(ValueError, match="needs env.bank_limiter or env.pitch_limiter"):
+        EnvConfig(attitude_lead=0.3)
+    assert (EnvConfig(bank_limiter=True, attitude_lead=0.3).interface_key()
+            != EnvConfig(bank_limiter=True).interface_key())

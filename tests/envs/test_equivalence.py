@@ -172,7 +172,7 @@ def test_extended_observation_matches():
                    protect_airspeed=18.0, path_integrator=True, path_integral_gain=0.5,
                    path_preview=True, auto_trim=True, auto_trim_tau=0.5, bank_limiter=True,
                    bank_limit_deg=10.0, pitch_limiter=True, pitch_limit_deg=8.0,
-                   wind_reference="full", turn_lead=30.0, turn_blend=40.0)
+                   attitude_lead=0.3, wind_reference="full", turn_lead=30.0, turn_blend=40.0)
     env = make_torchrl_env(N_ENVS, seed=SEED, **options)
     assert env.core.aircraft_obs_names[-5:] == ("alpha", "beta", "next_kappa", "next_gamma",
                                                 "to_next")
