@@ -65,6 +65,18 @@ def train(run_dir: Path, seed: int, stages: tuple[int, int, int]) -> float:
     return time.perf_counter() - t0
 
 
+def trained_seed(stage_dir: Path) -> int | None:
+    """The seed a trained stage ran with (its ``config.yaml``), None when it holds none: with
+    ``--skip-train`` the report names the run's seed, not the flag's default."""
+    path = stage_dir / "config.yaml"
+    if not path.exists():
+        return None
+    import yaml
+
+    seed = (yaml.safe_load(path.read_text()) or {}).get("seed")
+    return None if seed is None else int(seed)
+
+
 def evaluate(policy_dir: Path, out: Path, trials: int) -> dict[str, dict[str, float]]:
     cmd = [sys.executable, "evaluate.py", f"runs=[{policy_dir}]", "baselines=[]",
            "adversary.run=results/runs/adversary_vs_uic", "flight_computer=recommended",
@@ -82,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run-dir", type=Path, required=True,
                     help="where the three stages go (stage1/, stage2/, stage3/)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0,
+                    help="the stages' seed (with --skip-train the report reads the run's own)")
     ap.add_argument("--stages", type=int, nargs=3, default=(50, 350, 100),
                     metavar=("STOCHASTIC", "RARL", "TRIM"),
                     help="iterations of the three stages (their sum is T2's budget, 500)")
@@ -98,17 +111,18 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
     run_dir = args.run_dir.resolve()
     train_s = None if args.skip_train else train(run_dir, args.seed, stages)
+    seed = trained_seed(run_dir / "stage3") if args.skip_train else args.seed
     figures = evaluate(run_dir / "stage3", run_dir / "evaluation", args.trials)
     checks = {f"{cond}/{metric} <= {bound:g}": figures[cond][metric] <= bound
               for cond, metric, bound in TARGETS}
-    result = {"run_dir": str(run_dir), "seed": args.seed, "stages": list(stages),
+    result = {"run_dir": str(run_dir), "seed": seed, "stages": list(stages),
               "iterations": sum(stages), "train_s": train_s, "trials": args.trials,
               **{cond: figures[cond] for cond in ("stochastic", "adversarial")},
               "checks": checks, "passed": all(checks.values())}
     if args.json:
         print(json.dumps(result))
     else:
-        print(f"T2 at its budget: {sum(stages)} iterations {list(stages)}, seed {args.seed}, "
+        print(f"T2 at its budget: {sum(stages)} iterations {list(stages)}, seed {seed}, "
               f"{args.trials} trials per condition, flight_computer=recommended")
         for cond in ("stochastic", "adversarial"):
             f = figures[cond]

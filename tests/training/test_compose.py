@@ -185,6 +185,15 @@ def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, stages, prefi
     assert sum(n for _, n in modes) == t2.BUDGET
 
 
+def test_t2_check_reports_the_seed_a_run_trained_with(tmp_path):
+    """With --skip-train the report names the stage-3 run's own seed (its config.yaml), not
+    the --seed flag's default."""
+    t2 = _t2_check()
+    shipped = CONF.parent / "results" / "runs" / "s50_s3"
+    assert t2.trained_seed(shipped) == 3
+    assert t2.trained_seed(tmp_path) is None  # no config.yaml
+
+
 def test_train_modes_share_the_train_base(compose_conf):
     for mode in ("rarl", "stochastic", "adversary_vs_uic"):
         assert run_config(compose_conf, f"train={mode}").train == TrainConfig(mode=mode)
