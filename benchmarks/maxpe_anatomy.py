@@ -9,7 +9,10 @@ every controller and condition, and prints per controller and condition:
 * the MaxPE by turn radius (the tight patterns |kappa| = 0.02 against the wide ones) and by
   the segment the maximum falls in (S1, T1, S2, T2, docs/modelling.md, "Reference paths");
 * the MaxPE by the largest bank angle the trial flew, and how often the aileron command sat
-  at a limit and the integrating trim's aileron bias at its bound (``env.auto_trim``).
+  at a limit and the integrating trim's aileron bias at its bound (``env.auto_trim``);
+* every failed trial: the limit it broke, its pattern, the held Delta_C_L, the airspeed at the
+  end and the largest it flew, and how often the rudder command sat at a limit (docs/learning.md,
+  section 5, "A lead on the attitude limiters").
 
 A diagnostic, not a test: it prints figures and asserts nothing (docs/learning.md, section 5,
 "What the adversarial MaxPE is made of"). The evaluation's own outputs go to ``--out``; the
@@ -32,6 +35,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+from cz150_marl.envs.core import END_CAUSES
+from cz150_marl.physics.dynamics import relative_velocity
 
 REPO = Path(__file__).resolve().parents[1]
 SEGMENTS = ("S1", "T1", "S2", "T2")
@@ -60,6 +66,11 @@ class Recorder:
         self.sat_da = np.zeros(n)
         self.bias_at_limit = np.zeros(n)
         self.trim = bool(getattr(core, "auto_trim", False))
+        self.sat_dr = np.zeros(n)
+        self.v_max = np.zeros(n)
+        self.v_end = np.zeros(n)
+        self.dc_l = np.zeros(n)
+        self.end = np.zeros(n, dtype=int)  # 0: flew the whole episode, else 1 + END_CAUSES index
 
     def __call__(self, new, out, slot_trial, live) -> None:
         if not bool(live.any()):
@@ -84,6 +95,16 @@ class Recorder:
         self.pattern[trial] = pattern.cpu().numpy()
         self.steps[trial] += 1
         self.sat_da[trial] += out["saturated"][idx][:, 1].cpu().numpy()
+        self.sat_dr[trial] += out["saturated"][idx][:, 2].cpu().numpy()
+        sub = {k: v[idx] for k, v in new.items()}
+        v = relative_velocity(sub["x"], sub["wind"], self.core.gust(sub)).norm(dim=-1)
+        v = v.to(torch.float64).cpu().numpy()
+        self.v_max[trial] = np.maximum(self.v_max[trial], v)
+        ended = out["end_cause"][idx].cpu().numpy().astype(int)
+        stop = ended > 0
+        self.end[trial[stop]] = ended[stop]
+        self.v_end[trial[stop]] = v[stop]
+        self.dc_l[trial[stop]] = sub["delta_c"][stop][:, 3].to(torch.float64).cpu().numpy()
         if self.trim and "trim_bias" in new:
             bound = float(self.core._trim_limit[1])
             b = new["trim_bias"][idx][:, 1].abs().cpu().numpy()
@@ -116,6 +137,14 @@ class Recorder:
                 "maxpe": float(m[sel].mean()) if sel.any() else float("nan")}
         if self.trim:
             out["trim_bias_at_bound_share"] = float(self.bias_at_limit.sum() / self.steps.sum())
+        patterns = self.core.bank.patterns
+        out["failures"] = [
+            {"trial": int(i), "end": END_CAUSES[self.end[i] - 1],
+             "kappa": float(patterns[self.pattern[i]][0]),
+             "gamma": float(patterns[self.pattern[i]][1]), "dc_L": float(self.dc_l[i]),
+             "airspeed_end": float(self.v_end[i]), "airspeed_max": float(self.v_max[i]),
+             "rudder_saturated_share": float(self.sat_dr[i] / self.steps[i])}
+            for i in np.flatnonzero(self.end > 0)]
         return out
 
 
@@ -169,6 +198,12 @@ def main() -> None:
             line += (f"; the trim's aileron bias at its bound "
                      f"{100 * r['trim_bias_at_bound_share']:.1f} %")
         print(line)
+        print(f"  {len(r['failures'])} failed trials" + (":" if r["failures"] else ""))
+        for f in r["failures"]:
+            print(f"    trial {f['trial']:4d} {f['end']:10s} kappa {f['kappa']:+.3f} gamma "
+                  f"{f['gamma']:+.2f} dC_L {f['dc_L']:+.4f}  airspeed {f['airspeed_end']:.1f} "
+                  f"m/s at the end ({f['airspeed_max']:.1f} max), rudder at a limit "
+                  f"{100 * f['rudder_saturated_share']:.0f} % of the steps")
     if args.json:
         print(json.dumps(result))
 
