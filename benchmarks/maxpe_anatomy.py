@@ -96,15 +96,14 @@ class Recorder:
         self.steps[trial] += 1
         self.sat_da[trial] += out["saturated"][idx][:, 1].cpu().numpy()
         self.sat_dr[trial] += out["saturated"][idx][:, 2].cpu().numpy()
-        sub = {k: v[idx] for k, v in new.items()}
-        v = relative_velocity(sub["x"], sub["wind"], self.core.gust(sub)).norm(dim=-1)
+        v = relative_velocity(new["x"], new["wind"], self.core.gust(new)).norm(dim=-1)[idx]
         v = v.to(torch.float64).cpu().numpy()
         self.v_max[trial] = np.maximum(self.v_max[trial], v)
         ended = out["end_cause"][idx].cpu().numpy().astype(int)
         stop = ended > 0
         self.end[trial[stop]] = ended[stop]
         self.v_end[trial[stop]] = v[stop]
-        self.dc_l[trial[stop]] = sub["delta_c"][stop][:, 3].to(torch.float64).cpu().numpy()
+        self.dc_l[trial[stop]] = new["delta_c"][idx][stop][:, 3].to(torch.float64).cpu().numpy()
         if self.trim and "trim_bias" in new:
             bound = float(self.core._trim_limit[1])
             b = new["trim_bias"][idx][:, 1].abs().cpu().numpy()

@@ -414,8 +414,9 @@ class EnvConfig:
             raise ValueError(f"env.pitch_limit_deg must be in (0, 60) degrees (the pitch "
                              f"termination limit), got {self.pitch_limit_deg!r}")
         _check_positive("pitch_limit_gain", self.pitch_limit_gain)
-        if not (isinstance(self.attitude_lead, (int, float)) and 0.0 <= self.attitude_lead <= 2.0):
-            raise ValueError(f"env.attitude_lead must be in [0, 2] seconds, "
+        _check_non_negative("attitude_lead", self.attitude_lead)
+        if self.attitude_lead > 2.0:
+            raise ValueError(f"env.attitude_lead must be at most 2 seconds, "
                              f"got {self.attitude_lead!r}")
         if self.attitude_lead and not (self.bank_limiter or self.pitch_limiter):
             raise ValueError("env.attitude_lead is the bank and pitch limiters' lead: it needs "
