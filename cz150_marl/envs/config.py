@@ -581,15 +581,16 @@ FLIGHT_COMPUTER_FIELDS = tuple(f for fields in FLIGHT_COMPUTER_LAYERS.values() f
 #: ``recommended``: how ``results/runs/ensemble_greedy6`` is flown (docs/learning.md, section 5,
 #: "Turn anticipation" and "A blended switch in the flight computer"): the alpha limiter and
 #: the low-speed protection, the bank limiter at 65 deg with gain 1.5, the pitch limiter, both
-#: limiters with a 0.3 s lead (since the twenty-sixth session, "A lead on the attitude
-#: limiters"; ``env.attitude_lead=0`` flies the preset as before), the path-error integrator,
+#: limiters with a 0.5 s lead (since the twenty-sixth session, "A lead on the attitude
+#: limiters", 0.3 s then, 0.5 s since the twenty-seventh, chosen on ten seeds;
+#: ``env.attitude_lead=0`` flies the preset as before), the path-error integrator,
 #: an 8 m turn lead and the trims' switch ramped over 16 m; the integrating trim stays as
 #: trained.
 FLIGHT_COMPUTERS: dict[str, dict[str, dict[str, Any]]] = {
     "recommended": {
         "protection": {"alpha_limiter": True, "speed_protection": True, "bank_limiter": True,
                        "bank_limit_deg": 65.0, "bank_limit_gain": 1.5, "pitch_limiter": True,
-                       "attitude_lead": 0.3},
+                       "attitude_lead": 0.5},
         "integrator": {"path_integrator": True},
         "anticipation": {"turn_lead": 8.0, "turn_blend": 16.0},
     },
