@@ -158,7 +158,7 @@ def _t2_check():
 #: The shipped budget runs by split: stages -> (run-name prefixes of stages 1-3, seeds).
 BUDGET_SPLITS = {(150, 250, 100): (("budget_start", "budget_rarl", "budget500"), range(6)),
                  (100, 300, 100): (("s100_start", "s100_rarl", "s100"), range(4)),
-                 (50, 350, 100): (("s50_start", "s50_rarl", "s50"), range(12))}
+                 (50, 350, 100): (("s50_start", "s50_rarl", "s50"), range(14))}
 BUDGET_RUNS = [(stages, prefixes, seed) for stages, (prefixes, seeds) in BUDGET_SPLITS.items()
                for seed in seeds]
 
