@@ -581,9 +581,9 @@ FLIGHT_COMPUTER_FIELDS = tuple(f for fields in FLIGHT_COMPUTER_LAYERS.values() f
 #: ``recommended``: how ``results/runs/ensemble_greedy6`` is flown (docs/learning.md, section 5,
 #: "Turn anticipation" and "A blended switch in the flight computer"): the alpha limiter and
 #: the low-speed protection, the bank limiter at 65 deg with gain 1.5, the pitch limiter, both
-#: limiters with a 0.5 s lead (since the twenty-sixth session, "A lead on the attitude
-#: limiters", 0.3 s then, 0.5 s since the twenty-seventh, chosen on ten seeds;
-#: ``env.attitude_lead=0`` flies the preset as before), the path-error integrator,
+#: limiters with a 0.5 s lead ("The flight computer in stage 3, and the lead chosen on ten
+#: seeds"; 0.3 s in the twenty-sixth session, ``env.attitude_lead=0`` flies it without a
+#: lead, as before that session), the path-error integrator,
 #: an 8 m turn lead and the trims' switch ramped over 16 m; the integrating trim stays as
 #: trained.
 FLIGHT_COMPUTERS: dict[str, dict[str, dict[str, Any]]] = {
