@@ -17,8 +17,9 @@ from typing import Any
 from cz150_marl.aircraft import AircraftParams, aircraft_from_dict
 from cz150_marl.envs.config import EnvConfig, env_config_from_dict
 
-__all__ = ["PPOConfig", "TrainConfig", "LoggingConfig", "RunConfig", "run_config_from_dict",
-           "TRAIN_MODES"]
+__all__ = ["PPOConfig", "TrainConfig", "LoggingConfig", "StageConfig", "RunConfig",
+           "run_config_from_dict", "override_key", "TRAIN_MODES", "STAGE_RESERVED_KEYS",
+           "STAGE_STARTS"]
 
 #: Training modes: which agents learn and under which uncertainty.
 TRAIN_MODES = {
@@ -38,6 +39,10 @@ LR_SCHEDULES = ("constant", "linear")
 CRITIC_OBSERVATIONS = ("observation", "privileged")
 #: ``train.population_policy``: what a population delivers (cz150_marl.training.population).
 POPULATION_POLICIES = ("best", "ensemble")
+#: Keys a stage's overrides may not set: the staged run sets them (cz150_marl.training.stages).
+STAGE_RESERVED_KEYS = ("train.n_iter", "train.init_from", "stages")
+#: ``stages[i].start``: which weights of the stage before a stage starts from.
+STAGE_STARTS = ("best", "last")
 
 
 @dataclass(frozen=True)
@@ -220,8 +225,39 @@ class LoggingConfig:
 
 
 @dataclass(frozen=True)
+class StageConfig:
+    """One stage of a staged run (``stages``; :mod:`cz150_marl.training.stages`).
+
+    Attributes:
+        name: the stage's run directory, inside the staged run's.
+        overrides: the Hydra overrides that compose the stage's config (``experiment=NAME``
+            and any ``key=value``), applied before the command line's own; not
+            ``train.n_iter``, ``train.init_from`` or ``stages``, which the staged run sets.
+        share: the stage's share of the staged run's ``train.n_iter`` (the shares of all
+            stages add up to 1; each stage gets at least one iteration).
+        start: which weights of the stage before this one starts from: ``best`` (its run
+            directory: ``checkpoints/best.pt``, or ``last.pt`` where it kept no best) or
+            ``last`` (its last iterate, ``checkpoints/last.pt``). The first stage starts from
+            the command line's ``train.init_from``, if any.
+    """
+
+    name: str = ""
+    overrides: tuple[str, ...] = ()
+    share: float = 0.0
+    start: str = "best"
+
+
+def override_key(override: str) -> str:
+    """The config key a Hydra override names (``+a.b=1``, ``~a.b``, ``a.b=1``: ``a.b``)."""
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+@dataclass(frozen=True)
 class RunConfig:
-    """Everything a run needs. ``resume``: continue from ``checkpoints/last.pt`` if present."""
+    """Everything a run needs. ``resume``: continue from ``checkpoints/last.pt`` if present.
+    ``stages``: a staged run, several runs in sequence, each starting from the last
+    (:class:`StageConfig`; empty: one run).
+    """
 
     aircraft: AircraftParams = field(default_factory=AircraftParams)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -230,9 +266,11 @@ class RunConfig:
     logging: LoggingConfig = field(default_factory=LoggingConfig)
     seed: int = 0
     resume: bool = True
+    stages: tuple[StageConfig, ...] = ()
 
     def __post_init__(self) -> None:
         t, p = self.train, self.ppo
+        self._check_stages()
         if t.mode not in TRAIN_MODES:
             raise ValueError(f"train.mode must be one of {sorted(TRAIN_MODES)}, got {t.mode!r}")
         for key, value in (("train.n_iter", t.n_iter), ("train.n_envs", t.n_envs),
@@ -324,6 +362,53 @@ class RunConfig:
             raise ValueError(f"train.mode={t.mode} needs env.uncertainty={want}, got "
                              f"{self.env.uncertainty} (leave env.uncertainty unset)")
 
+    def _check_stages(self) -> None:
+        if not self.stages:
+            return
+        names = [s.name for s in self.stages]
+        for i, s in enumerate(self.stages):
+            if not s.name or s.name in (".", "..") or "/" in s.name or "\\" in s.name:
+                raise ValueError(f"stages[{i}].name must be a directory name, got {s.name!r}")
+            if not (s.share > 0 and math.isfinite(s.share)):
+                raise ValueError(f"stages[{i}].share must be a positive number, got {s.share!r}")
+            if s.start not in STAGE_STARTS:
+                raise ValueError(f"stages[{i}].start must be one of {list(STAGE_STARTS)}, got "
+                                 f"{s.start!r}")
+            for o in s.overrides:
+                if not isinstance(o, str):
+                    raise ValueError(f"stages[{i}].overrides must be Hydra override strings, "
+                                     f"got {o!r}")
+                key = override_key(o)
+                if key in STAGE_RESERVED_KEYS or key.startswith("stages."):
+                    raise ValueError(f"stages[{i}].overrides may not set {key} (the staged "
+                                     f"run sets it): {o!r}")
+        if len(set(names)) != len(names):
+            raise ValueError(f"stages: the names must differ, got {names}")
+        total = sum(s.share for s in self.stages)
+        if abs(total - 1.0) > 1e-6:
+            raise ValueError(f"stages: the shares must add up to 1, got {total:g} "
+                             f"({[s.share for s in self.stages]})")
+        if self.train.n_iter < len(self.stages):
+            raise ValueError(f"train.n_iter={self.train.n_iter} is too few for "
+                             f"{len(self.stages)} stages (at least one iteration each)")
+        its = self.stage_iterations
+        if min(its) < 1:
+            raise ValueError(f"train.n_iter={self.train.n_iter} gives a stage no iteration "
+                             f"(shares {[s.share for s in self.stages]}: {list(its)})")
+
+    @property
+    def stage_iterations(self) -> tuple[int, ...]:
+        """Each stage's iterations: ``train.n_iter`` split by the shares (cumulative rounding,
+        so that they add up to ``train.n_iter``); empty for a run without stages.
+        """
+        n, acc, out, done = self.train.n_iter, 0.0, [], 0
+        for s in self.stages:
+            acc += s.share
+            end = round(acc * n) if s is not self.stages[-1] else n
+            out.append(end - done)
+            done = end
+        return tuple(out)
+
     @property
     def trained_groups(self) -> tuple[str, ...]:
         return TRAIN_MODES[self.train.mode][1]
@@ -378,6 +463,13 @@ def _build(cls: type, data: dict[str, Any] | None, key: str) -> Any:
         raise ValueError(f"invalid {key} config: {exc}") from exc
 
 
+def _mapping(value: Any, key: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ValueError(f"{key} must be a mapping (name, overrides, share, start), got "
+                         f"{value!r}")
+    return value
+
+
 def run_config_from_dict(data: dict[str, Any]) -> RunConfig:
     """Build a :class:`RunConfig` from a plain dict (e.g. ``OmegaConf.to_container(cfg)``).
 
@@ -399,4 +491,6 @@ def run_config_from_dict(data: dict[str, Any]) -> RunConfig:
         logging=_build(LoggingConfig, data.get("logging"), "logging"),
         seed=int(data.get("seed", 0)),
         resume=bool(data.get("resume", True)),
+        stages=tuple(_build(StageConfig, _mapping(s, f"stages[{i}]"), f"stages[{i}]")
+                     for i, s in enumerate(data.get("stages") or ())),
     )

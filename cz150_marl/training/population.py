@@ -44,7 +44,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from cz150_marl.runs import train_seconds
+from cz150_marl.runs import finished_run, train_seconds
 from cz150_marl.training.checkpoint import atomic_save, load_file
 from cz150_marl.training.config import run_config_from_dict
 from cz150_marl.training.models import EnsemblePolicyNet, policy_net_from_blob, save_policy
@@ -86,7 +86,7 @@ def _train_member(data: dict[str, Any], run_dir: str, tag: str) -> dict[str, Any
     OmegaConf.save(OmegaConf.create(data), path / "config.yaml")
     cfg = run_config_from_dict(data)
     t0 = time.perf_counter()
-    done = _finished(path, cfg.train.n_iter)
+    done = finished_run(path, cfg.train.n_iter)
     if done is not None and cfg.resume:  # nothing left to train: no trainer to build
         best, row = done
     else:
@@ -105,26 +105,6 @@ def _cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         return os.cpu_count() or 1
-
-
-def _finished(run_dir: Path, n_iter: int) -> tuple[dict[str, Any], dict[str, Any]] | None:
-    """(best, last metrics row) of a member whose ``checkpoints/last.pt`` is at ``n_iter`` with
-    its policies saved; None when it has training left.
-    """
-    import csv
-
-    last = run_dir / "checkpoints" / "last.pt"
-    if not (last.is_file() and (run_dir / "policies").is_dir()):
-        return None
-    blob = load_file(last)
-    if int(blob.get("iteration", 0)) < n_iter or int(blob.get("phase", 0)) != 0:
-        return None
-    row: dict[str, Any] = {}
-    if (run_dir / "metrics.csv").is_file():
-        with open(run_dir / "metrics.csv", newline="") as fh:
-            rows = list(csv.DictReader(fh))
-        row = {k: float(v) for k, v in rows[-1].items() if v not in ("", None)} if rows else {}
-    return dict(blob.get("best", {"score": float("inf"), "iteration": 0})), row
 
 
 def train_population(data: dict[str, Any], run_dir: str | Path) -> dict[str, Any]:

@@ -47,8 +47,9 @@ def run_config(compose_conf, *overrides: str) -> RunConfig:
 
 def test_default_composition_is_exactly_the_dataclass_defaults(compose_conf):
     data = compose_conf("config")
-    assert set(data) == {"aircraft", "env", "train", "ppo", "logging", "seed", "resume", "name"}
-    assert data["name"] == "rarl"
+    assert set(data) == {"aircraft", "env", "train", "ppo", "logging", "seed", "resume", "name",
+                         "stages"}
+    assert data["name"] == "rarl" and data["stages"] == []
     assert "uncertainty" not in data["env"]  # follows train.mode
     cfg = run_config_from_dict(data)
     assert changed(cfg, RunConfig()) == set()
@@ -165,24 +166,31 @@ BUDGET_RUNS = [(stages, prefixes, seed) for stages, (prefixes, seeds) in BUDGET_
 
 @pytest.mark.parametrize(("stages", "prefixes", "seed"), BUDGET_RUNS)
 def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, stages, prefixes, seed):
-    """benchmarks/t2_check.py's three stages (500 iterations, T2's budget) compose to the
-    configs of the shipped budget runs of each split (results/runs/budget_start_s<S>,
-    budget_rarl_s<S>, budget500_s<S> for 150 + 250 + 100; s100_start_s<S>, s100_rarl_s<S>,
-    s100_s<S> for 100 + 300 + 100; s50_start_s<S>, s50_rarl_s<S>, s50_s<S> for 50 + 350 + 100),
-    which differ only in where their start was stored."""
+    """benchmarks/t2_check.py's staged run (experiment=robust_staged at 500 iterations, T2's
+    budget, split as given) composes, stage for stage, the configs of the shipped budget runs
+    trained by three separate train.py calls (results/runs/budget_start_s<S>, budget_rarl_s<S>,
+    budget500_s<S> for 150 + 250 + 100; s100_start_s<S>, s100_rarl_s<S>, s100_s<S> for
+    100 + 300 + 100; s50_start_s<S>, s50_rarl_s<S>, s50_s<S> for 50 + 350 + 100), which differ
+    only in where their start was stored (stage 3's: stage 2's last.pt, which holds the same
+    weights as the iter_NNNN.pt the shipped runs name: the trainer writes both from one state)."""
+    from cz150_marl.training.stages import stage_plan
+
     t2 = _t2_check()
-    commands = t2.stage_commands(Path("/tmp/t2"), seed, stages)
+    line = t2.train_overrides(seed, stages)
+    plan = stage_plan(run_config(compose_conf, *line), line, Path("/tmp/t2"))
     names = tuple(f"{prefix}_s{seed}" for prefix in prefixes)
     modes = []
-    for (_, overrides), name in zip(commands, names, strict=True):
+    for stage, name in zip(plan, names, strict=True):
         shipped = yaml.safe_load((CONF.parent / "results" / "runs" / name / "config.yaml")
                                  .read_text())
-        cfg = run_config(compose_conf, *overrides)
+        cfg = run_config(compose_conf, *stage.overrides)
         differ = changed(cfg, run_config_from_dict(shipped))
         assert differ <= {"train.init_from"}, (name, differ)
         modes.append((cfg.train.mode, cfg.train.n_iter))
     assert modes == [("stochastic", stages[0]), ("rarl", stages[1]), ("rarl", stages[2])]
     assert sum(n for _, n in modes) == t2.BUDGET
+    assert plan[1].init_from == "/tmp/t2/stage1"
+    assert plan[2].init_from == "/tmp/t2/stage2/checkpoints/last.pt"
 
 
 def test_t2_check_reports_the_seed_a_run_trained_with(tmp_path):

@@ -51,15 +51,45 @@ def test_smoke_rarl_outputs(smoke_run: Path) -> None:
     assert not list((smoke_run / "checkpoints").glob("*.tmp"))
 
 
-def test_smoke_stochastic(tmp_path: Path) -> None:
-    run_train("experiment=smoke", "train=stochastic", f"hydra.run.dir={tmp_path}")
-    rows = read_metrics(tmp_path)
-    assert len(rows) == 2
-    assert not any(k.startswith("train/adversary") for k in rows[0])
-    ckpt = load_file(tmp_path / "checkpoints" / "last.pt")
-    assert set(ckpt["actor"]) == {"aircraft"}
-    assert (tmp_path / "policies" / "aircraft.pt").exists()
-    assert not (tmp_path / "policies" / "adversary.pt").exists()
+STAGED = ("stages=[{name:a,share:0.5,overrides:['experiment=smoke','train=stochastic']},"
+          "{name:b,share:0.5,overrides:['experiment=smoke'],start:last}]")
+
+
+def test_staged_run_stochastic_then_rarl(compose_conf, tmp_path: Path) -> None:
+    """One train.py call trains a stochastic stage, then a RARL stage from its last iterate;
+    the staged run reads as its last stage, and rerunning it trains nothing."""
+    import json
+
+    from cz150_marl import runs
+    from cz150_marl.training.config import run_config_from_dict
+    from cz150_marl.training.stages import train_stages
+
+    line = ["experiment=smoke", STAGED, "train.n_iter=2", "seed=4"]
+    proc = run_train(*line, f"hydra.run.dir={tmp_path}")
+    assert "initialised aircraft from " + str(tmp_path / "a" / "checkpoints" / "last.pt") in (
+        proc.stdout + proc.stderr)
+    a, b = tmp_path / "a", tmp_path / "b"
+    # stage a: stochastic, no adversary
+    assert len(read_metrics(a)) == 1
+    assert not any(k.startswith("train/adversary") for k in read_metrics(a)[0])
+    assert set(load_file(a / "checkpoints" / "last.pt")["actor"]) == {"aircraft"}
+    assert (a / "policies" / "aircraft.pt").exists()
+    assert not (a / "policies" / "adversary.pt").exists()
+    # stage b: RARL from a, the staged run's delivery
+    assert set(load_file(b / "checkpoints" / "last.pt")["actor"]) == {"aircraft", "adversary"}
+    assert yaml.safe_load((b / "config.yaml").read_text())["train"]["init_from"] == str(
+        a / "checkpoints" / "last.pt")
+    record = json.loads((tmp_path / "stages.json").read_text())
+    assert record["delivered"] == "b" and [s["n_iter"] for s in record["stages"]] == [1, 1]
+    assert runs.load_run_config(tmp_path).train.mode == "rarl"
+    assert runs.resolve_checkpoint(tmp_path) == b / "policies" / "aircraft.pt"
+    assert load_policy(runs.resolve_checkpoint(tmp_path))(torch.zeros(3, 30)).shape == (3, 4)
+    # the same staged run again: both stages finished, nothing trained
+    before = {p: (p / "metrics.csv").read_text() for p in (a, b)}
+    cfg = run_config_from_dict(compose_conf("config", *line))
+    out = train_stages(cfg, line, tmp_path, lambda o: compose_conf("config", *o))
+    assert out["message"].startswith(f"run directory: {tmp_path}")
+    assert {p: (p / "metrics.csv").read_text() for p in (a, b)} == before
 
 
 def test_kill_and_resume(tmp_path: Path) -> None:
