@@ -1,7 +1,8 @@
 """T2 at its budget: the robust recipe in 500 iterations, then the T2 trials.
 
-Trains the robust recipe's three stages (docs/learning.md, section 3) with their iterations
-cut to T2's budget of 500 (by default 50 stochastic + 350 RARL + 100 RARL with the
+Trains the robust recipe's three stages (docs/learning.md, section 3) as one staged run,
+``python train.py experiment=robust_staged`` (docs/training.md, "Staged runs"), at T2's
+budget of 500 iterations (by default 50 stochastic + 350 RARL + 100 RARL with the
 integrating trim, the best split measured, docs/learning.md, section 5, "Where the budget's
 iterations go"; every iteration at the paper's 16,384 samples per phase, and a stochastic
 iteration has one phase where a RARL iteration has two), then flies the stage-3 policy with
@@ -13,9 +14,11 @@ UIC) and prints MPE, MaxPE and failures against T2's bars:
 - stochastic: MPE <= 2.29 m.
 
 The exit code is 0 when all four hold, 1 otherwise; the figures are printed either way
-(``--json`` for one machine-readable line). ``train_s`` is the three stages' wall time.
-The run directories resume: rerunning the same command continues a killed stage and skips
-the finished ones (``train.py`` resumes from ``checkpoints/last.pt``).
+(``--json`` for one machine-readable line). ``train_s`` is the training call's wall time.
+The run resumes: rerunning the same command skips the finished stages and continues a killed
+one from its ``checkpoints/last.pt``; ``--skip-train`` also evaluates a run trained by the
+earlier three separate calls (``stage1/``, ``stage2/``, ``stage3/`` without a staged
+``config.yaml``).
 
 Usage:
     python benchmarks/t2_check.py --run-dir outputs/t2_s0 --seed 0 [--json]
@@ -37,38 +40,40 @@ REPO = Path(__file__).resolve().parents[1]
 TARGETS = (("adversarial", "mpe_mean", 4.21), ("adversarial", "maxpe_mean", 6.46),
            ("adversarial", "failure_rate", 0.005), ("stochastic", "mpe_mean", 2.29))
 BUDGET = 500
-#: stage 3's integrating trim and reward as the shipped best stage-3 runs trained it
-#: (docs/learning.md, section 5, "A wind-corrected attitude reference").
-STAGE3 = ("env.auto_trim_limit=0.8", "env.auto_trim_tau=2.5", "env.wind_reference=reward")
 
 
-def stage_commands(run_dir: Path, seed: int, stages: tuple[int, int, int]
-                   ) -> list[tuple[Path, list[str]]]:
-    """The three ``train.py`` calls: (run directory, overrides) per stage."""
-    n1, n2, n3 = stages
-    d1, d2, d3 = run_dir / "stage1", run_dir / "stage2", run_dir / "stage3"
-    common = [f"seed={seed}", "logging.progress=false"]
-    return [
-        (d1, ["experiment=robust_start", f"train.n_iter={n1}", *common]),
-        (d2, ["experiment=robust", f"train.n_iter={n2}", f"train.init_from={d1}", *common]),
-        (d3, ["experiment=robust_trim", f"train.n_iter={n3}",
-              f"train.init_from={d2 / 'checkpoints' / f'iter_{n2:04d}.pt'}", *STAGE3, *common]),
-    ]
+def train_overrides(seed: int, stages: tuple[int, int, int]) -> list[str]:
+    """The one ``train.py`` call's overrides: ``experiment=robust_staged`` with its iterations
+    and shares set to ``stages`` (50 / 350 / 100 is the preset's own split of 500)."""
+    total = sum(stages)
+    shares = [f"stages.{i}.share={n / total!r}" for i, n in enumerate(stages)]
+    return ["experiment=robust_staged", f"train.n_iter={total}", *shares, f"seed={seed}",
+            "logging.progress=false"]
 
 
 def train(run_dir: Path, seed: int, stages: tuple[int, int, int]) -> float:
     t0 = time.perf_counter()
-    for d, overrides in stage_commands(run_dir, seed, stages):
-        cmd = [sys.executable, "train.py", *overrides, f"hydra.run.dir={d}"]
-        print("+", " ".join(cmd), flush=True)
-        subprocess.run(cmd, cwd=REPO, check=True)
+    cmd = [sys.executable, "train.py", *train_overrides(seed, stages),
+           f"hydra.run.dir={run_dir}"]
+    print("+", " ".join(cmd), flush=True)
+    subprocess.run(cmd, cwd=REPO, check=True)
     return time.perf_counter() - t0
 
 
-def trained_seed(stage_dir: Path) -> int | None:
-    """The seed a trained stage ran with (its ``config.yaml``), None when it holds none: with
-    ``--skip-train`` the report names the run's seed, not the flag's default."""
-    path = stage_dir / "config.yaml"
+def delivered(run_dir: Path) -> Path:
+    """What to fly: the staged run, or an older three-call layout's ``stage3/``."""
+    sys.path.insert(0, str(REPO))
+    from cz150_marl.runs import stage_names
+
+    return run_dir if stage_names(run_dir) else run_dir / "stage3"
+
+
+def trained_seed(run_dir: Path) -> int | None:
+    """The seed a trained run ran with (its delivering stage's ``config.yaml``), None when it
+    holds none: with ``--skip-train`` the report names the run's seed, not the flag's default."""
+    from cz150_marl.runs import delivering_dir
+
+    path = delivering_dir(run_dir) / "config.yaml"
     if not path.exists():
         return None
     import yaml
@@ -93,14 +98,14 @@ def evaluate(policy_dir: Path, out: Path, trials: int) -> dict[str, dict[str, fl
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run-dir", type=Path, required=True,
-                    help="where the three stages go (stage1/, stage2/, stage3/)")
+                    help="the staged run's directory (its stages: stage1/, stage2/, stage3/)")
     ap.add_argument("--seed", type=int, default=0,
                     help="the stages' seed (with --skip-train the report reads the run's own)")
     ap.add_argument("--stages", type=int, nargs=3, default=(50, 350, 100),
                     metavar=("STOCHASTIC", "RARL", "TRIM"),
                     help="iterations of the three stages (their sum is T2's budget, 500)")
     ap.add_argument("--trials", type=int, default=1000, help="trials per condition")
-    ap.add_argument("--skip-train", action="store_true", help="evaluate the stage-3 run only")
+    ap.add_argument("--skip-train", action="store_true", help="evaluate the trained run only")
     ap.add_argument("--json", action="store_true", help="print one JSON line")
     args = ap.parse_args(argv)
     stages = tuple(args.stages)
@@ -111,8 +116,9 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
     run_dir = args.run_dir.resolve()
     train_s = None if args.skip_train else train(run_dir, args.seed, stages)
-    seed = trained_seed(run_dir / "stage3") if args.skip_train else args.seed
-    figures = evaluate(run_dir / "stage3", run_dir / "evaluation", args.trials)
+    policy = delivered(run_dir)
+    seed = trained_seed(policy) if args.skip_train else args.seed
+    figures = evaluate(policy, run_dir / "evaluation", args.trials)
     checks = {f"{cond}/{metric} <= {bound:g}": figures[cond][metric] <= bound
               for cond, metric, bound in TARGETS}
     result = {"run_dir": str(run_dir), "seed": seed, "stages": list(stages),

@@ -32,6 +32,7 @@ from cz150_marl.evaluation.policies import (
     load_group_policy,
     load_run_config,
 )
+from cz150_marl.runs import delivering_dir
 
 __all__ = ["AdversaryInfo", "resolve_adversary", "find_adversary_runs", "train_adversary"]
 log = logging.getLogger(__name__)
@@ -84,6 +85,7 @@ def find_adversary_runs(folders: list[str | Path]) -> list[Path]:
             continue
 
     def stamp(r: Path) -> float:
+        r = delivering_dir(r)
         files = [r / "policies" / "adversary.pt", r / "checkpoints" / "last.pt"]
         return max((x.stat().st_mtime for x in files if x.exists()), default=0.0)
 

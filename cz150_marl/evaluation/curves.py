@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from cz150_marl.evaluation.policies import METHOD_LABELS, discover_runs, load_run_config
+from cz150_marl.runs import stage_names
 
 __all__ = ["Curve", "load_curve", "load_curves", "mean_curve", "learning_curve_figure", "main"]
 
@@ -50,11 +51,37 @@ class Curve:
     values: dict[str, np.ndarray]
 
 
+def _staged_curve(run_dir: Path, names: list[str]) -> Curve:
+    """A staged run's stages end to end: each stage's samples after the stages before it."""
+    parts, offset = [], 0.0
+    for name in names:
+        cfg = load_run_config(run_dir / name)
+        try:
+            part = load_curve(run_dir / name)
+        except ValueError:  # a stage without evaluated rows adds only its samples
+            part = None
+        if part is not None:
+            parts.append((part, offset))
+        offset += cfg.train.n_iter * cfg.train.n_envs * cfg.ppo.n_steps
+    if not parts:
+        raise ValueError(f"{run_dir}: no stage's metrics.csv has eval/* rows")
+    keys = set.intersection(*(set(p.values) for p, _ in parts))
+    last = parts[-1][0]
+    return Curve(last.label + " (staged)", run_dir,
+                 np.concatenate([p.samples + o for p, o in parts]),
+                 {k: np.concatenate([p.values[k] for p, _ in parts]) for k in last.values
+                  if k in keys})
+
+
 def load_curve(run_dir: str | Path) -> Curve:
-    """Read a run's evaluated rows (a population's: its delivered member's); ``ValueError`` if it
-    logged none (``train.eval_every=0``).
+    """Read a run's evaluated rows (a population's: its delivered member's; a staged run's:
+    every stage's, one after the other); ``ValueError`` if it logged none
+    (``train.eval_every=0``).
     """
     run_dir = Path(run_dir)
+    names = stage_names(run_dir)
+    if names:
+        return _staged_curve(run_dir, names)
     cfg = load_run_config(run_dir)
     path = run_dir / "metrics.csv"
     population = run_dir / "population.json"

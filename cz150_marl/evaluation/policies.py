@@ -29,7 +29,7 @@ import torch
 
 from cz150_marl.aircraft import AircraftParams
 from cz150_marl.envs.config import EnvConfig
-from cz150_marl.runs import load_run_config, resolve_checkpoint
+from cz150_marl.runs import load_run_config, resolve_checkpoint, stage_names
 from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.config import RunConfig
 from cz150_marl.training.models import DeterministicPolicy, load_policy, make_actor, policy_net
@@ -96,10 +96,13 @@ class Controller:
 
 # ------------------------------------------------------------------------- run directories
 def is_run_dir(path: str | Path) -> bool:
-    """A training run directory: ``config.yaml`` plus ``policies/`` or ``checkpoints/``."""
+    """A training run directory: ``config.yaml`` plus ``policies/`` or ``checkpoints/``, or a
+    staged run's (``config.yaml`` with ``stages``, read as its last stage).
+    """
     p = Path(path)
     return (p / "config.yaml").is_file() and ((p / "policies").is_dir()
-                                              or (p / "checkpoints").is_dir())
+                                              or (p / "checkpoints").is_dir()
+                                              or bool(stage_names(p)))
 
 
 def discover_runs(paths: Iterable[str | Path]) -> list[Path]:
