@@ -110,3 +110,30 @@ def test_runs_read_a_staged_run_as_its_last_stage(tmp_path: Path):
     assert runs.train_seconds(tmp_path) == pytest.approx(3.5)
     assert runs.stage_names(tmp_path / "b") == [] and runs.delivering_dir(tmp_path / "b") == \
         tmp_path / "b"
+
+
+def _curve_run(d: Path, mode: str, n_iter: int, mpe: list[float]) -> None:
+    (d / "policies").mkdir(parents=True)
+    (d / "config.yaml").write_text(yaml.safe_dump(
+        {"train": {"mode": mode, "n_iter": n_iter, "n_envs": 2},
+         "ppo": {"n_steps": 8, "minibatch_size": 16}}))
+    cols = "iteration,eval/mpe,eval/maxpe,eval/failure_rate,eval/full_mpe"
+    rows = [f"{i + 1},{m},{2 * m},0.0,{m}" for i, m in enumerate(mpe)]
+    (d / "metrics.csv").write_text("\n".join([cols, *rows]) + "\n")
+
+
+def test_a_staged_run_is_one_run_to_discover_and_one_curve(tmp_path: Path):
+    from cz150_marl.evaluation.curves import load_curve
+    from cz150_marl.evaluation.policies import discover_runs
+
+    run = tmp_path / "sweep" / "0"
+    run.mkdir(parents=True)
+    (run / "config.yaml").write_text(yaml.safe_dump({"train": {"n_iter": 5}, "stages": TWO}))
+    _curve_run(run / "a", "stochastic", 2, [9.0, 7.0])
+    _curve_run(run / "b", "rarl", 3, [5.0, 4.0, 3.0])
+    assert discover_runs([tmp_path / "sweep"]) == [run.resolve()]  # not its two stages
+    curve = load_curve(run)
+    assert curve.label.endswith("(staged)") and curve.run_dir == run
+    # stage b's samples come after stage a's 2 iterations x 2 envs x 8 steps
+    assert curve.samples.tolist() == [16, 32, 48, 64, 80]
+    assert curve.values["eval/mpe"].tolist() == [9.0, 7.0, 5.0, 4.0, 3.0]
