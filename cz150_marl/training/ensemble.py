@@ -6,7 +6,7 @@ share the aircraft interface (the same observation layout and action map, ``ppo.
 e.g. the warm-started RARL runs of several seeds (docs/learning.md, section 5). The result is
 a run directory that evaluate.py and the ONNX export read like any other::
 
-    config.yaml               the first member's config
+    config.yaml               the first member's config (a staged member's last stage's)
     policies/aircraft.pt      the ensemble (EnsemblePolicyNet: mean of the members' means)
     ensemble.json             the members (run directory, checkpoint, file, iteration)
 
@@ -51,6 +51,7 @@ def build_ensemble(out: str | Path, members: list[str]) -> Path:
             ``ppo.hidden``) differ.
     """
     from cz150_marl.evaluation.policies import load_group_policy, load_run_config
+    from cz150_marl.runs import delivering_dir
 
     out = Path(out)
     if len(members) < 2:
@@ -80,7 +81,7 @@ def build_ensemble(out: str | Path, members: list[str]) -> Path:
                        "iteration": it})
     assert first is not None
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copy(first[0] / "config.yaml", out / "config.yaml")
+    shutil.copy(delivering_dir(first[0]) / "config.yaml", out / "config.yaml")
     meta = {"config": first[1].to_dict(), "group": "aircraft",
             "iteration": max(r["iteration"] for r in record),
             "member_iterations": [r["iteration"] for r in record],

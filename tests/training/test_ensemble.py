@@ -51,3 +51,24 @@ def test_bad_members_are_refused(runs: list[Path], tmp_path) -> None:
         build_ensemble(runs[1], [str(runs[0]), str(runs[0])])
     with pytest.raises(SystemExit, match="error: .*at least two"):
         main([str(tmp_path / "c"), str(runs[0])])
+
+
+def test_a_staged_member_brings_its_last_stages_config(runs: list[Path], tmp_path) -> None:
+    import shutil
+
+    import yaml
+
+    staged = tmp_path / "staged"
+    stages = [{"name": "first", "share": 0.5, "overrides": ["train=stochastic"]},
+              {"name": "second", "share": 0.5, "overrides": [], "start": "last"}]
+    staged.mkdir()
+    (staged / "config.yaml").write_text(yaml.safe_dump({"train": {"n_iter": 2},
+                                                        "stages": stages}))
+    shutil.copytree(runs[0], staged / "first")
+    shutil.copytree(runs[1], staged / "second")
+    out = build_ensemble(tmp_path / "ens", [str(staged), str(runs[0])])
+    assert (out / "config.yaml").read_text() == (runs[1] / "config.yaml").read_text()
+    pol, _, _ = load_group_policy(out, "final", "aircraft")
+    obs = torch.randn(3, pol.net.obs_dim)
+    second = load_group_policy(runs[1], "final", "aircraft")[0]
+    torch.testing.assert_close(pol.net.members[0](obs), second.net(obs))
