@@ -195,11 +195,14 @@ def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, stages, prefi
 
 def test_t2_check_reports_the_seed_a_run_trained_with(tmp_path):
     """With --skip-train the report names the stage-3 run's own seed (its config.yaml), not
-    the --seed flag's default."""
+    the --seed flag's default, for an old three-call run's stage 3 and for a staged run."""
     t2 = _t2_check()
     shipped = CONF.parent / "results" / "runs" / "s50_s3"
     assert t2.trained_seed(shipped) == 3
     assert t2.trained_seed(tmp_path) is None  # no config.yaml
+    staged = CONF.parent / "results" / "runs" / "t2_s15"  # one train.py call, three stages
+    assert t2.trained_seed(staged) == 15
+    assert t2.delivered(staged) == staged
 
 
 def test_train_modes_share_the_train_base(compose_conf):
