@@ -39,13 +39,18 @@ from pathlib import Path
 from typing import Any
 
 from cz150_marl.runs import finished_run, train_seconds
-from cz150_marl.training.config import RunConfig, override_key, run_config_from_dict
+from cz150_marl.training.config import (
+    STAGE_RESERVED_KEYS,
+    RunConfig,
+    override_key,
+    run_config_from_dict,
+)
 
 __all__ = ["Stage", "stage_plan", "stage_passthrough", "train_run", "train_stages"]
 
 log = logging.getLogger(__name__)
 #: Command-line keys that a staged run does not hand to its stages (it sets them itself).
-NOT_PASSED = ("experiment", "train.n_iter", "train.init_from", "stages")
+NOT_PASSED = ("experiment", *STAGE_RESERVED_KEYS)
 
 Compose = Callable[[Sequence[str]], dict[str, Any]]
 
@@ -98,6 +103,14 @@ def stage_plan(cfg: RunConfig, command_line: Sequence[str], run_dir: str | Path)
     return out
 
 
+def _final_path_error(row: dict[str, Any]) -> float:
+    """A run's last metrics row's mean path error in training (the adversary's phase for a
+    run that trains only the adversary).
+    """
+    return float(row.get("rollout/aircraft/path_error_mean",
+                         row.get("rollout/adversary/path_error_mean", float("nan"))))
+
+
 def _save_config(data: dict[str, Any], run_dir: Path) -> None:
     from omegaconf import OmegaConf
 
@@ -133,9 +146,7 @@ def train_run(data: dict[str, Any], run_dir: str | Path, command_line: Sequence[
                            f"iteration {best['best_iteration']})"}
     from cz150_marl.training.rarl import Trainer
 
-    row = Trainer(cfg, run_dir).run()
-    key = "rollout/aircraft/path_error_mean"
-    value = float(row.get(key, row.get("rollout/adversary/path_error_mean", float("nan"))))
+    value = _final_path_error(Trainer(cfg, run_dir).run())
     return {"path_error": value,
             "message": f"run directory: {run_dir}\nfinal mean path error: {value:.3f} m"}
 
@@ -159,9 +170,7 @@ def train_stages(cfg: RunConfig, command_line: Sequence[str], run_dir: str | Pat
         if done is not None:
             log.info("stage %d/%d %s: finished (%d iterations), skipped", i, len(plan),
                      stage.name, stage.n_iter)
-            row = done[1]
-            err = row.get("rollout/aircraft/path_error_mean", float("nan"))
-            result = {"path_error": float(err), "message": ""}
+            result = {"path_error": _final_path_error(done[1]), "message": ""}
         else:
             log.info("stage %d/%d %s: %d iterations of %s%s", i, len(plan), stage.name,
                      stage.n_iter, " ".join(cfg.stages[i - 1].overrides),
