@@ -25,7 +25,8 @@ CH_DRYDEN = 0  # 5 normals
 CH_SENSOR = 16  # 13 normals
 CH_GPS = 42  # 3 normals (GPS ground velocity)
 CH_STOCHASTIC = 48  # 6 uniforms
-CH_DWELL = 54  # dwell process: phases +0..5, pick +6 (step -1); signs +0..5 (step = block)
+CH_DWELL = 54  # dwell process: phases +0..5, pick +6 (step -1); signs +0..5 (step = block);
+#                roll-yaw coupling coin +7 (step = dCL's block)
 CH_RESET = 64  # reset draws: wind +0..1, pattern/delay +2..3, offsets +8..31, Delta_C_0 +32..37,
 #                Dryden +40..49
 N_RESET = 50  # channels of the reset block

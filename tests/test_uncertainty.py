@@ -147,9 +147,10 @@ def test_none_mode_starts_at_zero() -> None:
     assert (state["delta_c"] == 0).all()
 
 
-def _dwell_actions(p: float, n: int = 64, steps: int = 600, dwell_time: float = 4.0):
+def _dwell_actions(p: float, n: int = 64, steps: int = 600, dwell_time: float = 4.0,
+                   same: float | None = None):
     core = GameCore(EnvConfig(uncertainty="stochastic", stochastic_dwell=p,
-                              dwell_time=dwell_time, dtype="float64"))
+                              dwell_time=dwell_time, dwell_roll_yaw_same=same, dtype="float64"))
     state = core.initial_state(torch.arange(n), torch.zeros(n, dtype=torch.long))
     acts = []
     for k in range(steps):
@@ -192,3 +193,21 @@ def test_dwell_share_and_default_uniform() -> None:
     for bad in ({"stochastic_dwell": 1.5}, {"stochastic_dwell": -0.1}, {"dwell_time": 0.0}):
         with pytest.raises(ValueError, match="env.stochastic_dwell|env.dwell_time"):
             EnvConfig(**bad)
+
+
+@pytest.mark.parametrize("same", [0.0, 0.9, 1.0])
+def test_dwell_roll_yaw_coupling(same: float) -> None:
+    """env.dwell_roll_yaw_same=q: Delta_C_N holds the bound of Delta_C_L's sign with
+    probability q per dwell block, switching when Delta_C_L switches; the other channels are
+    the independent process, number for number; the option is validated."""
+    _, _, ref = _dwell_actions(1.0, n=300, steps=200)
+    _, _, a = _dwell_actions(1.0, n=300, steps=200, same=same)
+    assert torch.equal(a[..., :5], ref[..., :5]) and set(a.unique().tolist()) == {-1.0, 1.0}
+    agree = (a[..., 5] == a[..., 3]).float()
+    assert agree.mean().item() == pytest.approx(same, abs=0.06)
+    if same in (0.0, 1.0):  # deterministic coupling: dCN flips exactly when dCL does
+        assert torch.equal(a[:, 1:, 5] != a[:, :-1, 5], a[:, 1:, 3] != a[:, :-1, 3])
+    assert (ref[..., 5] == ref[..., 3]).float().mean().item() == pytest.approx(0.5, abs=0.06)
+    for bad in (1.2, -0.1):
+        with pytest.raises(ValueError, match="env.dwell_roll_yaw_same"):
+            EnvConfig(dwell_roll_yaw_same=bad)

@@ -291,6 +291,14 @@ class EnvConfig:
             under ``train.adversary_share`` < 1). A training-time option: evaluation always
             flies the uniform process (:func:`cz150_marl.evaluation.trials.make_core`).
             dwell_time: seconds between re-draws of a channel's bound.
+        dwell_roll_yaw_same: in the dwell episodes, the probability that Delta_C_N holds
+            the bound of Delta_C_L's sign (it then follows Delta_C_L's phase); ``None``
+            (default) draws the six channels independently (the same as 0.5 in
+            distribution, not number for number). Holding a roll-moment corner takes
+            about 0.27 rad of aileron, whose own yaw moment adds to a yaw-moment corner of
+            the same sign, so the same-sign pairs leave the least roll and yaw authority
+            (docs/learning.md, "What a tail trial looks like"); values above 0.5 train on
+            them more often. A training-time option.
         attitude_margin_deg, airspeed_margin: a safety margin of the training envs: an
             episode ends (terminated, with ``reward.termination_penalty``) this many degrees
             inside ``termination.max_roll_deg`` and ``max_pitch_deg``, and this many m/s above
@@ -352,6 +360,7 @@ class EnvConfig:
     kappa_weights: tuple[float, ...] = ()
     stochastic_dwell: float = 0.0
     dwell_time: float = 10.0
+    dwell_roll_yaw_same: float | None = None
     attitude_margin_deg: float = 0.0
     airspeed_margin: float = 0.0
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
@@ -457,6 +466,9 @@ class EnvConfig:
         if not 0.0 <= self.stochastic_dwell <= 1.0:
             raise ValueError(f"env.stochastic_dwell must be a probability in [0, 1], "
                              f"got {self.stochastic_dwell!r}")
+        if self.dwell_roll_yaw_same is not None and not 0.0 <= self.dwell_roll_yaw_same <= 1.0:
+            raise ValueError(f"env.dwell_roll_yaw_same must be null or a probability in [0, 1], "
+                             f"got {self.dwell_roll_yaw_same!r}")
         if not (self.dwell_time >= self.dt and math.isfinite(self.dwell_time)):
             raise ValueError(f"env.dwell_time must be at least one step (env.dt), "
                              f"got {self.dwell_time!r}")
@@ -598,7 +610,8 @@ FLIGHT_COMPUTERS: dict[str, dict[str, dict[str, Any]]] = {
 #: EnvConfig fields that only shape training (the reset pattern distribution, the dwell
 #: process, the safety margin of the termination limits): evaluation resets them to their
 #: defaults, so every controller meets the same trial distribution and the same limits.
-TRAINING_FIELDS = ("kappa_weights", "stochastic_dwell", "dwell_time", "attitude_margin_deg",
+TRAINING_FIELDS = ("kappa_weights", "stochastic_dwell", "dwell_time", "dwell_roll_yaw_same",
+                   "attitude_margin_deg",
                    "airspeed_margin")
 
 

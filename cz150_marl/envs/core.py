@@ -916,7 +916,8 @@ class GameCore:
     def _stochastic_action(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
         """The stochastic Delta_C action (B, 6), seeded: i.i.d. uniform on [-1, 1]; in the
         episodes that ``env.stochastic_dwell`` picks, +-1 per channel, re-drawn every
-        ``env.dwell_time`` (a random phase per episode and channel).
+        ``env.dwell_time`` (a random phase per episode and channel); with
+        ``env.dwell_roll_yaw_same`` Delta_C_N's bound follows Delta_C_L's.
         """
         key, t = state["key"], state["t"]
         a = 2.0 * rng.uniform(key, t, rng.CH_STOCHASTIC, 6, self.dtype) - 1.0
@@ -930,6 +931,11 @@ class GameCore:
         sign = torch.cat([rng.uniform(key, block[:, i], rng.CH_DWELL + i, 1, self.dtype)
                           for i in range(6)], dim=-1)
         dwell = torch.where(sign < 0.5, -1.0, 1.0).to(a.dtype)
+        same = self.cfg.dwell_roll_yaw_same
+        if same is not None:  # dCN takes dCL's block and, with probability `same`, its sign
+            coin = rng.uniform(key, block[:, 3], rng.CH_DWELL + 7, 1, self.dtype)
+            roll = dwell[:, 3:4]
+            dwell = torch.cat([dwell[:, :5], torch.where(coin < same, roll, -roll)], dim=-1)
         return torch.where(u[:, 6:] < p, dwell, a)
 
     def step_eager(self, state: dict[str, torch.Tensor], aircraft_action: torch.Tensor,
