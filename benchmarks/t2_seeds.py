@@ -1,0 +1,121 @@
+"""T2 over seeds: one row per budget policy, the four bars, and a figure.
+
+Reads the T2 evaluations of single budget policies (each an evaluation directory whose
+``evaluation.json`` holds one policy flown on T2's trials in both conditions, as
+``benchmarks/t2_check.py`` writes them) and prints, per seed, the adversarial MPE / MaxPE /
+failures and the stochastic MPE against T2's bars, which bars the seed misses, and the
+counts and means over seeds (failures pooled over every trial). ``--figure PATH`` draws the
+four figures per seed beside their bars (matplotlib). By default it reads the shipped
+evaluations of the robust recipe's seeds 0-19 (docs/learning.md, section 5).
+
+Usage:
+    python benchmarks/t2_seeds.py [--figure t2_seeds.png] [--json]
+    python benchmarks/t2_seeds.py outputs/t2_s*/evaluation          # your own t2_check runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+from t2_check import TARGETS  # noqa: E402  (the bars: one home)
+
+#: The shipped T2 evaluations of the robust recipe, seeds 0-19 (1000 test trials per
+#: condition, base seed 1,000,000, flight_computer=recommended).
+SHIPPED = ([f"results/evaluations/eval_attitude_lead/test_lead05_s{s}" for s in range(10)]
+           + [f"results/evaluations/eval_attitude_lead/t2_check_s{s}" for s in range(10, 14)]
+           + [f"results/evaluations/eval_staged/t2_check_s{s}" for s in range(14, 20)])
+LABELS = {("adversarial", "mpe_mean"): "adv. MPE", ("adversarial", "maxpe_mean"): "adv. MaxPE",
+          ("adversarial", "failure_rate"): "adv. failures",
+          ("stochastic", "mpe_mean"): "stoch. MPE"}
+
+
+def load(eval_dir: Path) -> dict:
+    """One policy's T2 row: its seed, trials, and the figures TARGETS names per condition."""
+    record = json.loads((eval_dir / "evaluation.json").read_text())
+    if len(record["controllers"]) != 1:
+        raise ValueError(f"{eval_dir}: expected one controller, found "
+                         f"{len(record['controllers'])}")
+    rows = {row["condition"]: row for row in record["summary"]}
+    missing = {cond for cond, _, _ in TARGETS} - set(rows)
+    if missing:
+        raise ValueError(f"{eval_dir}: no {sorted(missing)} condition")
+    return {"dir": str(eval_dir), "seed": record["controllers"][0]["seed"],
+            "trials": record["n_trials"], "base_seed": record["base_seed"],
+            **{f"{cond}/{metric}": float(rows[cond][metric]) for cond, metric, _ in TARGETS}}
+
+
+def score(rows: list[dict]) -> dict:
+    """Per-seed misses, the seeds meeting each bar and all four, and the means over seeds."""
+    for row in rows:
+        row["missed"] = [f"{c}/{m}" for c, m, bound in TARGETS if row[f"{c}/{m}"] > bound]
+    n = len(rows)
+    return {"seeds": n, "all_four": sum(not r["missed"] for r in rows),
+            "per_bar": {f"{c}/{m}": sum(r[f"{c}/{m}"] <= b for r in rows) for c, m, b in TARGETS},
+            "mean": {f"{c}/{m}": sum(r[f"{c}/{m}"] for r in rows) / n for c, m, _ in TARGETS}}
+
+
+def figure(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(TARGETS), figsize=(3.2 * len(TARGETS), 3.4))
+    seeds = [r["seed"] for r in rows]
+    for ax, (cond, metric, bound) in zip(axes, TARGETS, strict=True):
+        scale = 100.0 if metric == "failure_rate" else 1.0
+        vals = [scale * r[f"{cond}/{metric}"] for r in rows]
+        colors = ["tab:blue" if v <= scale * bound else "tab:red" for v in vals]
+        ax.scatter(seeds, vals, c=colors, s=22, zorder=3)
+        ax.axhline(scale * bound, color="k", lw=1, ls="--", label="T2 bar")
+        ax.axhline(sum(vals) / len(vals), color="tab:gray", lw=1, label="mean over seeds")
+        ax.set_title(LABELS[(cond, metric)])
+        ax.set_xlabel("seed")
+        ax.set_ylabel("%" if metric == "failure_rate" else "m")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"T2 per seed ({sum(not r['missed'] for r in rows)} of {len(rows)} meet "
+                 "all four bars; red: a bar missed)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("evals", nargs="*", type=Path,
+                    help="evaluation directories, one policy each (default: the shipped seeds)")
+    ap.add_argument("--figure", type=Path, help="write the per-seed figure (PNG) here")
+    ap.add_argument("--json", action="store_true", help="print one JSON line")
+    args = ap.parse_args(argv)
+    dirs = args.evals or [REPO / d for d in SHIPPED]
+    rows = sorted((load(d) for d in dirs), key=lambda r: r["seed"])
+    totals = score(rows)
+    if args.figure:
+        figure(rows, args.figure)
+    if args.json:
+        print(json.dumps({"rows": rows, **totals}))
+        return 0
+    names = [f"{c}/{m}" for c, m, _ in TARGETS]
+    print("| seed | " + " | ".join(LABELS[tuple(n.split("/"))] for n in names) + " | missed |")
+    print("|---" * (len(names) + 2) + "|")
+    for r in rows:
+        cells = [f"{100 * r[n]:.1f} %" if n.endswith("failure_rate") else f"{r[n]:.2f}"
+                 for n in names]
+        print(f"| {r['seed']} | " + " | ".join(cells) + f" | {', '.join(r['missed']) or '-'} |")
+    mean = totals["mean"]
+    print(f"\n{totals['all_four']} of {totals['seeds']} seeds meet all four bars; per bar: "
+          + ", ".join(f"{LABELS[tuple(n.split('/'))]} {k}" for n, k in totals["per_bar"].items()))
+    print("mean over seeds: " + ", ".join(
+        f"{LABELS[tuple(n.split('/'))]} " + (f"{100 * v:.2f} %" if n.endswith("failure_rate")
+                                             else f"{v:.2f} m") for n, v in mean.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,58 @@
+"""benchmarks/t2_seeds.py: the per-seed T2 table over evaluation directories."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("t2_seeds", REPO / "benchmarks" / "t2_seeds.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _write(tmp: Path, name: str, seed: int, adv: tuple, stoch_mpe: float, n_ctrl: int = 1) -> Path:
+    d = tmp / name
+    d.mkdir()
+    mpe, maxpe, fail = adv
+    record = {"controllers": [{"seed": seed}] * n_ctrl, "n_trials": 1000, "base_seed": 1000000,
+              "summary": [{"condition": "stochastic", "mpe_mean": stoch_mpe, "maxpe_mean": 5.0,
+                           "failure_rate": 0.0},
+                          {"condition": "adversarial", "mpe_mean": mpe, "maxpe_mean": maxpe,
+                           "failure_rate": fail}]}
+    (d / "evaluation.json").write_text(json.dumps(record))
+    return d
+
+
+def test_rows_misses_and_totals(tmp_path, capsys) -> None:
+    mod = _module()
+    dirs = [_write(tmp_path, "b", 3, (2.0, 6.9, 0.001), 1.9),   # misses the MaxPE bar
+            _write(tmp_path, "a", 1, (2.0, 6.0, 0.004), 1.8),   # passes
+            _write(tmp_path, "c", 2, (2.0, 6.0, 0.006), 2.5)]   # failures and stochastic MPE
+    rows = sorted((mod.load(d) for d in dirs), key=lambda r: r["seed"])
+    totals = mod.score(rows)
+    assert [r["seed"] for r in rows] == [1, 2, 3]
+    assert [r["missed"] for r in rows] == [
+        [], ["adversarial/failure_rate", "stochastic/mpe_mean"], ["adversarial/maxpe_mean"]]
+    assert totals["all_four"] == 1 and totals["per_bar"]["adversarial/maxpe_mean"] == 2
+    assert totals["mean"]["adversarial/maxpe_mean"] == pytest.approx(6.3)
+    assert mod.main([str(d) for d in dirs] + ["--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["seeds"] == 3 and out["all_four"] == 1
+    with pytest.raises(ValueError, match="one controller"):
+        mod.load(_write(tmp_path, "ens", 4, (2.0, 6.0, 0.0), 1.8, n_ctrl=2))
+
+
+def test_shipped_seeds() -> None:
+    """The default list reads the twenty shipped budget policies, each on T2's test trials."""
+    mod = _module()
+    rows = [mod.load(REPO / d) for d in mod.SHIPPED]
+    assert sorted(r["seed"] for r in rows) == list(range(20))
+    assert {(r["trials"], r["base_seed"]) for r in rows} == {(1000, 1000000)}
