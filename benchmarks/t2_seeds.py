@@ -1,12 +1,13 @@
 """T2 over seeds: one row per budget policy, the four bars, and a figure.
 
-Reads the T2 evaluations of single budget policies (each an evaluation directory whose
-``evaluation.json`` holds one policy flown on T2's trials in both conditions, as
-``benchmarks/t2_check.py`` writes them) and prints, per seed, the adversarial MPE / MaxPE /
-failures and the stochastic MPE against T2's bars, which bars the seed misses, and the
-counts and means over seeds (failures pooled over every trial). ``--figure PATH`` draws the
-four figures per seed beside their bars (matplotlib). By default it reads the shipped
-evaluations of the robust recipe's seeds 0-19 (docs/learning.md, section 5).
+Reads T2 evaluations of budget policies (evaluation directories whose policies, one per
+seed, were flown on T2's trials in both conditions: one policy each, as
+``benchmarks/t2_check.py`` writes them, or several from one ``evaluate.py runs=[...]``
+call) and prints, per seed, the adversarial MPE / MaxPE / failures and the stochastic MPE
+against T2's bars, which bars the seed misses, and the counts and means over seeds.
+``--figure PATH`` draws the four figures per seed beside their bars (matplotlib). By
+default it reads the shipped evaluations of the robust recipe's seeds 0-19
+(docs/learning.md, section 5).
 
 Usage:
     python benchmarks/t2_seeds.py [--figure t2_seeds.png] [--json]
@@ -16,6 +17,7 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 from pathlib import Path
@@ -34,19 +36,33 @@ LABELS = {("adversarial", "mpe_mean"): "adv. MPE", ("adversarial", "maxpe_mean")
           ("stochastic", "mpe_mean"): "stoch. MPE"}
 
 
-def load(eval_dir: Path) -> dict:
-    """One policy's T2 row: its seed, trials, and the figures TARGETS names per condition."""
+def load(eval_dir: Path) -> list[dict]:
+    """The T2 rows of one evaluation: one per policy, with its seed, trials and the figures
+    TARGETS names per condition (several policies: read from its ``tables/per_policy.csv``).
+    """
     record = json.loads((eval_dir / "evaluation.json").read_text())
-    if len(record["controllers"]) != 1:
-        raise ValueError(f"{eval_dir}: expected one controller, found "
-                         f"{len(record['controllers'])}")
-    rows = {row["condition"]: row for row in record["summary"]}
-    missing = {cond for cond, _, _ in TARGETS} - set(rows)
-    if missing:
-        raise ValueError(f"{eval_dir}: no {sorted(missing)} condition")
-    return {"dir": str(eval_dir), "seed": record["controllers"][0]["seed"],
-            "trials": record["n_trials"], "base_seed": record["base_seed"],
-            **{f"{cond}/{metric}": float(rows[cond][metric]) for cond, metric, _ in TARGETS}}
+    head = {"dir": str(eval_dir), "trials": record["n_trials"], "base_seed": record["base_seed"]}
+    if len(record["controllers"]) == 1:
+        per_seed = {record["controllers"][0]["seed"]: {row["condition"]: row
+                                                       for row in record["summary"]}}
+    else:
+        per_seed = {}
+        with open(eval_dir / "tables" / "per_policy.csv", newline="") as f:
+            for row in csv.DictReader(f):
+                per_seed.setdefault(int(row["seed"]), {})[row["condition"]] = {
+                    "mpe_mean": row["mpe"], "maxpe_mean": row["maxpe"],
+                    "failure_rate": row["failure_rate"]}
+        if len(per_seed) != len(record["controllers"]):
+            raise ValueError(f"{eval_dir}: {len(record['controllers'])} policies but "
+                             f"{len(per_seed)} seeds: one policy per seed expected")
+    out = []
+    for seed, rows in per_seed.items():
+        missing = {cond for cond, _, _ in TARGETS} - set(rows)
+        if missing:
+            raise ValueError(f"{eval_dir}: no {sorted(missing)} condition")
+        out.append({**head, "seed": seed, **{f"{cond}/{metric}": float(rows[cond][metric])
+                                             for cond, metric, _ in TARGETS}})
+    return out
 
 
 def score(rows: list[dict]) -> dict:
@@ -94,7 +110,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON line")
     args = ap.parse_args(argv)
     dirs = args.evals or [REPO / d for d in SHIPPED]
-    rows = sorted((load(d) for d in dirs), key=lambda r: r["seed"])
+    rows = sorted((r for d in dirs for r in load(d)), key=lambda r: r["seed"])
+    seeds = [r["seed"] for r in rows]
+    if len(set(seeds)) != len(seeds):
+        ap.error(f"a seed appears twice among the evaluations: {seeds}")
     totals = score(rows)
     if args.figure:
         figure(rows, args.figure)

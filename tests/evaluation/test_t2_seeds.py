@@ -36,7 +36,7 @@ def test_rows_misses_and_totals(tmp_path, capsys) -> None:
     dirs = [_write(tmp_path, "b", 3, (2.0, 6.9, 0.001), 1.9),   # misses the MaxPE bar
             _write(tmp_path, "a", 1, (2.0, 6.0, 0.004), 1.8),   # passes
             _write(tmp_path, "c", 2, (2.0, 6.0, 0.006), 2.5)]   # failures and stochastic MPE
-    rows = sorted((mod.load(d) for d in dirs), key=lambda r: r["seed"])
+    rows = sorted((r for d in dirs for r in mod.load(d)), key=lambda r: r["seed"])
     totals = mod.score(rows)
     assert [r["seed"] for r in rows] == [1, 2, 3]
     assert [r["missed"] for r in rows] == [
@@ -46,13 +46,31 @@ def test_rows_misses_and_totals(tmp_path, capsys) -> None:
     assert mod.main([str(d) for d in dirs] + ["--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["seeds"] == 3 and out["all_four"] == 1
-    with pytest.raises(ValueError, match="one controller"):
-        mod.load(_write(tmp_path, "ens", 4, (2.0, 6.0, 0.0), 1.8, n_ctrl=2))
+    with pytest.raises(SystemExit):  # the same seed twice
+        mod.main([str(dirs[0]), str(dirs[0])])
+
+
+def test_several_policies_in_one_evaluation(tmp_path) -> None:
+    """An evaluation of several policies is read per seed from its per_policy.csv."""
+    mod = _module()
+    d = _write(tmp_path, "multi", 0, (2.0, 6.0, 0.0), 1.8, n_ctrl=2)
+    (d / "tables").mkdir()
+    lines = ["method,n_iter,seed,controller,condition,trials,mpe,maxpe,effort,failure_rate"]
+    for seed, maxpe in ((5, 6.1), (6, 6.7)):
+        lines += [f"m,100,{seed},c{seed},stochastic,1000,1.9,5.0,800,0.0",
+                  f"m,100,{seed},c{seed},adversarial,1000,2.2,{maxpe},800,0.002"]
+    (d / "tables" / "per_policy.csv").write_text("\n".join(lines) + "\n")
+    rows = {r["seed"]: r for r in mod.load(d)}
+    assert set(rows) == {5, 6} and rows[6]["adversarial/maxpe_mean"] == 6.7
+    assert mod.score(list(rows.values()))["all_four"] == 1
+    (d / "tables" / "per_policy.csv").write_text("\n".join(lines[:3]) + "\n")
+    with pytest.raises(ValueError, match="one policy per seed"):
+        mod.load(d)
 
 
 def test_shipped_seeds() -> None:
     """The default list reads the twenty shipped budget policies, each on T2's test trials."""
     mod = _module()
-    rows = [mod.load(REPO / d) for d in mod.SHIPPED]
+    rows = [r for d in mod.SHIPPED for r in mod.load(REPO / d)]
     assert sorted(r["seed"] for r in rows) == list(range(20))
     assert {(r["trials"], r["base_seed"]) for r in rows} == {(1000, 1000000)}
