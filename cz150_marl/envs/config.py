@@ -611,8 +611,7 @@ FLIGHT_COMPUTERS: dict[str, dict[str, dict[str, Any]]] = {
 #: process, the safety margin of the termination limits): evaluation resets them to their
 #: defaults, so every controller meets the same trial distribution and the same limits.
 TRAINING_FIELDS = ("kappa_weights", "stochastic_dwell", "dwell_time", "dwell_roll_yaw_same",
-                   "attitude_margin_deg",
-                   "airspeed_margin")
+                   "attitude_margin_deg", "airspeed_margin")
 
 
 _NESTED = {
