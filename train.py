@@ -1,14 +1,15 @@
 """Train RARL / stochastic / adversary-vs-UIC policies (paper III-E) from the Hydra CLI.
 
 Examples:
-    python train.py                                   # RARL, paper settings, N_iter = 100
+    python train.py                                   # the robust recipe: 3 stages, 500 iterations
+    python train.py recipe=single                     # one RARL run, N_iter = 100
     python train.py experiment=smoke                  # tiny end-to-end run (~1 min)
     python train.py train=stochastic train.n_iter=500 seed=3
-    python train.py -m train=rarl,stochastic train.n_iter=100,500 seed=0,1,2,3 \
-        hydra/launcher=local                          # the paper's 16 + adversary runs
+    python train.py -m train=rarl,stochastic recipe=single train.n_iter=100,500 \
+        seed=0,1,2,3 hydra/launcher=local             # the paper's 16 runs
     python train.py train=adversary_vs_uic            # the evaluation adversary
     python train.py experiment=quick train.population=4   # four seeds side by side, ensembled
-    python train.py experiment=robust_staged seed=3   # the robust recipe's three stages, 500 its
+    python train.py seed=3 train.n_iter=1000          # the robust recipe's three stages, 1000 its
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 One RARL iteration = two phases, each collecting 8 envs x 2048 steps and running 10 epochs of
 minibatch-64 PPO updates (paper Table III). Our trainer is run for ``--iters`` iterations with the
 config of ``train.py`` (Hydra compose of ``conf/``, plus any overrides given on the command line);
-the last iteration is reported (the first one includes ``torch.compile`` warm-up), split into
-collection and update.
+one run, ``recipe=single``; the last iteration is reported (the first one includes ``torch.compile``
+warm-up), split into collection and update.
 
 When stable-baselines3 is installed (``pip install -e ".[bench]"``), SB3's PPO does the same work
 on the same physics: the aircraft side of ``cz150_rarl_v1`` as a single-agent Gymnasium env
@@ -50,7 +50,8 @@ def ours(iters: int, overrides: list[str]) -> dict[str, float]:
 
     register_configs()
     with initialize_config_dir(str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[f"train.n_iter={iters}", "logging.progress=false",
+        cfg = compose("config", overrides=["recipe=single", f"train.n_iter={iters}",
+                                           "logging.progress=false",
                                            "logging.tensorboard=false", *overrides])
     run_cfg = run_config_from_dict(OmegaConf.to_container(cfg, resolve=True))
     with tempfile.TemporaryDirectory() as tmp:
@@ -85,7 +86,7 @@ def long_run(iterations: int, overrides: list[str], run_dir: str | None = None
 
     register_configs()
     with initialize_config_dir(str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[f"train.n_iter={iterations}",
+        cfg = compose("config", overrides=["recipe=single", f"train.n_iter={iterations}",
                                            "logging.progress=false",
                                            "logging.tensorboard=false", *overrides])
     run_cfg = run_config_from_dict(OmegaConf.to_container(cfg, resolve=True))

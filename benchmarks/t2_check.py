@@ -1,7 +1,7 @@
 """T2 at its budget: the robust recipe in 500 iterations, then the T2 trials.
 
-Trains the robust recipe's three stages (docs/learning.md, section 3) as one staged run,
-``python train.py experiment=robust_staged`` (docs/training.md, "Staged runs"), at T2's
+Trains the default recipe, the robust recipe's three stages (docs/learning.md, section 3) as
+one staged run, ``python train.py seed=S`` (docs/training.md, "Staged runs"), at T2's
 budget of 500 iterations (by default 50 stochastic + 350 RARL + 100 RARL with the
 integrating trim, the best split measured, docs/learning.md, section 5, "Where the budget's
 iterations go"; every iteration at the paper's 16,384 samples per phase, and a stochastic
@@ -43,12 +43,12 @@ BUDGET = 500
 
 
 def train_overrides(seed: int, stages: tuple[int, int, int]) -> list[str]:
-    """The one ``train.py`` call's overrides: ``experiment=robust_staged`` with its iterations
-    and shares set to ``stages`` (50 / 350 / 100 is the preset's own split of 500)."""
+    """The one ``train.py`` call's overrides: the default recipe (``conf/recipe/rarl.yaml``, as
+    ``experiment=robust_staged``) with its iterations and shares set to ``stages`` (50 / 350 /
+    100 is the recipe's own split of 500)."""
     total = sum(stages)
     shares = [f"stages.{i}.share={n / total!r}" for i, n in enumerate(stages)]
-    return ["experiment=robust_staged", f"train.n_iter={total}", *shares, f"seed={seed}",
-            "logging.progress=false"]
+    return [f"train.n_iter={total}", *shares, f"seed={seed}", "logging.progress=false"]
 
 
 def train(run_dir: Path, seed: int, stages: tuple[int, int, int]) -> float:

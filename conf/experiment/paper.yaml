@@ -4,6 +4,7 @@
 # is RARL-100 of the paper.
 defaults:
   - override /ppo: paper
+  - override /recipe: single
 env:
   observation: paper
   # the project's earlier observation scales (position 50 m; the paper prints none)

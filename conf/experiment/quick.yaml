@@ -9,6 +9,7 @@
 # delivered as their ensemble (the mean action; docs/learning.md, section 4).
 defaults:
   - override /train: stochastic
+  - override /recipe: single   # one run, also with train=rarl on the command line
 train:
   n_iter: 250
   n_envs: 256

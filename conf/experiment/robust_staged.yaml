@@ -1,23 +1,9 @@
 # @package _global_
-# The robust recipe's three stages as one run (docs/training.md, "Staged runs";
-# docs/learning.md, section 5, "Where the budget's iterations go"): train.n_iter (500, T2's
-# budget) split 10 / 70 / 20 % between experiment=robust_start (stochastic), experiment=robust
-# (RARL, from stage 1's best iterate) and experiment=robust_trim (RARL with the integrating
-# trim and the limiters, from stage 2's last iterate) with the stage-3 trim and reward of the
-# best shipped stage-3 runs. At 500 iterations this is what benchmarks/t2_check.py trains
-# (50 + 350 + 100). Every other command-line override reaches every stage. Fly it with
-# evaluate.py flight_computer=recommended.
-train:
-  n_iter: 500
-stages:
-  - name: stage1
-    share: 0.1
-    overrides: [experiment=robust_start]
-  - name: stage2
-    share: 0.7
-    overrides: [experiment=robust]
-  - name: stage3
-    share: 0.2
-    start: last
-    overrides: [experiment=robust_trim, env.auto_trim_limit=0.8, env.auto_trim_tau=2.5,
-                env.wind_reference=reward]
+# The robust recipe's three stages as one run: what `python train.py` trains with no experiment
+# named (conf/recipe/rarl.yaml holds the stages; docs/training.md, "Staged runs"), kept as a
+# preset so that the commands that name it (results/runs/t2_s14-19 were trained as
+# `python train.py experiment=robust_staged seed=S`) compose as they were trained.
+# Fly it with evaluate.py flight_computer=recommended.
+defaults:
+  - override /train: rarl
+  - override /recipe: rarl

@@ -1,5 +1,8 @@
 # @package _global_
 # A tiny run (about a minute on a 2-core laptop): checks the whole pipeline, learns nothing.
+# One RARL run (recipe=single; tests/training/test_train_e2e.py trains tiny staged runs).
+defaults:
+  - override /recipe: single
 train:
   n_iter: 2
   n_envs: 4

@@ -1,13 +1,15 @@
 """What one ``train.py`` call trains: a run, a population, or a staged run.
 
-A staged run (``stages`` in the config, e.g. ``experiment=robust_staged``) trains several runs
-in sequence, each starting from the weights the one before delivered (``train.init_from``),
-so that a recipe of several stages is one command that sweeps, resumes and evaluates like a
-plain run. Each stage is a list of Hydra overrides (``experiment=NAME`` and any ``key=value``)
-and a share of the staged run's ``train.n_iter``; its config is composed from ``conf/`` with
+A staged run (``stages`` in the config: ``python train.py``'s default, ``conf/recipe/rarl.yaml``,
+and ``experiment=robust_staged``, the same) trains several runs in sequence, each starting from the
+weights the one before delivered (``train.init_from``), so that a recipe of several stages is one
+command that sweeps, resumes and evaluates like a plain run. Each stage is a list of Hydra overrides
+(``experiment=NAME`` and any ``key=value``) and a share of the staged run's ``train.n_iter``; its
+config is composed from ``conf/`` with
 
-    the stage's overrides + the command line's (without ``experiment``, ``train.n_iter`` and
-    ``train.init_from``) + ``train.n_iter=<its share>`` + ``train.init_from=<the stage before>``
+    the stage's overrides + the command line's (without ``experiment``, ``recipe``,
+    ``train.n_iter`` and ``train.init_from``) + ``train.n_iter=<its share>``
+    + ``train.init_from=<the stage before>``
 
 so ``seed=3``, ``train.device=cuda`` or ``logging.progress=false`` on the command line reach
 every stage, and a ``train.init_from`` on the command line starts the first one. The stage's
@@ -49,8 +51,9 @@ from cz150_marl.training.config import (
 __all__ = ["Stage", "stage_plan", "stage_passthrough", "train_run", "train_stages"]
 
 log = logging.getLogger(__name__)
-#: Command-line keys that a staged run does not hand to its stages (it sets them itself).
-NOT_PASSED = ("experiment", *STAGE_RESERVED_KEYS)
+#: Command-line keys that a staged run does not hand to its stages (it sets them itself; each
+#: stage's own experiment picks its recipe, one run).
+NOT_PASSED = ("experiment", "recipe", *STAGE_RESERVED_KEYS)
 
 Compose = Callable[[Sequence[str]], dict[str, Any]]
 

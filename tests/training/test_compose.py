@@ -45,8 +45,9 @@ def run_config(compose_conf, *overrides: str) -> RunConfig:
     return run_config_from_dict(compose_conf("config", *overrides))
 
 
-def test_default_composition_is_exactly_the_dataclass_defaults(compose_conf):
-    data = compose_conf("config")
+def test_one_run_composition_is_exactly_the_dataclass_defaults(compose_conf):
+    """``python train.py recipe=single``: one RARL run of the dataclass defaults."""
+    data = compose_conf("config", "recipe=single")
     assert set(data) == {"aircraft", "env", "train", "ppo", "logging", "seed", "resume", "name",
                          "stages"}
     assert data["name"] == "rarl" and data["stages"] == []
@@ -57,8 +58,47 @@ def test_default_composition_is_exactly_the_dataclass_defaults(compose_conf):
     assert cfg.aircraft == AircraftParams() and hash(cfg.aircraft) == hash(AircraftParams())
 
 
+#: The robust recipe's stages: (name, share, start, overrides).
+RECIPE_STAGES = [("stage1", 0.1, "best", ["experiment=robust_start"]),
+                 ("stage2", 0.7, "best", ["experiment=robust"]),
+                 ("stage3", 0.2, "last", ["experiment=robust_trim", "env.auto_trim_limit=0.8",
+                                          "env.auto_trim_tau=2.5", "env.wind_reference=reward"])]
+
+
+def test_default_is_the_robust_recipe_in_three_stages(compose_conf):
+    """``python train.py``: the robust recipe's three stages at T2's 500 iterations
+    (conf/recipe/rarl.yaml), otherwise the dataclass defaults; experiment=robust_staged is the
+    same config."""
+    cfg = run_config(compose_conf)
+    assert changed(cfg, RunConfig()) == {"train.n_iter", "stages"}
+    assert cfg.train.mode == "rarl" and cfg.train.n_iter == 500
+    assert [(s.name, s.share, s.start, list(s.overrides)) for s in cfg.stages] == RECIPE_STAGES
+    assert cfg.stage_iterations == (50, 350, 100)
+    assert run_config(compose_conf, "experiment=robust_staged") == cfg
+    assert run_config(compose_conf, "train=rarl") == cfg
+    assert run_config(compose_conf, "train.n_iter=1000").stage_iterations == (100, 700, 200)
+
+
+@pytest.mark.parametrize("overrides", [
+    ["train=stochastic"], ["train=adversary_vs_uic"],
+    ["train=adversary_vs_policy", "train.opponents=[runs/a]"],
+    ["train=aircraft_vs_adversaries", "train.opponents=[runs/a]"],
+    ["recipe=single"], *([f"experiment={e}"] for e in (
+        "paper", "fast", "smoke", "quick", "robust_start", "robust", "robust_trim")),
+    # a preset stays one run when the command line picks RARL for it (as documented runs do)
+    ["experiment=quick", "train=rarl"], ["experiment=robust_start", "train=rarl"]])
+def test_other_modes_and_presets_train_one_run(compose_conf, overrides):
+    cfg = run_config(compose_conf, *overrides)
+    assert cfg.stages == ()
+
+
+def test_a_misspelt_recipe_fails(compose_conf):
+    with pytest.raises(Exception, match="recipe"):
+        compose_conf("config", "recipe=singel")
+
+
 def test_composed_groups_equal_the_stored_nodes(compose_conf):
-    data = compose_conf("config")
+    data = compose_conf("config", "recipe=single")
     for group, _, node in config_nodes():
         if group in data:
             assert data[group] == node, group
@@ -100,7 +140,7 @@ QUICK_KEYS = {"train.mode", "env.uncertainty", "train.n_iter", "train.n_envs",
 ])
 @pytest.mark.slow
 def test_presets_change_only_their_keys(compose_conf, overrides, keys):
-    assert changed(run_config(compose_conf, *overrides), RunConfig()) == keys
+    assert changed(run_config(compose_conf, *overrides, "recipe=single"), RunConfig()) == keys
 
 
 def test_ppo_paper_is_table_iii(compose_conf):
@@ -166,13 +206,13 @@ BUDGET_RUNS = [(stages, prefixes, seed) for stages, (prefixes, seeds) in BUDGET_
 
 @pytest.mark.parametrize(("stages", "prefixes", "seed"), BUDGET_RUNS)
 def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, stages, prefixes, seed):
-    """benchmarks/t2_check.py's staged run (experiment=robust_staged at 500 iterations, T2's
-    budget, split as given) composes, stage for stage, the configs of the shipped budget runs
+    """benchmarks/t2_check.py's staged run (``python train.py``'s default recipe at 500 iterations,
+    T2's budget, split as given) composes, stage for stage, the configs of the shipped budget runs
     trained by three separate train.py calls (results/runs/budget_start_s<S>, budget_rarl_s<S>,
-    budget500_s<S> for 150 + 250 + 100; s100_start_s<S>, s100_rarl_s<S>, s100_s<S> for
-    100 + 300 + 100; s50_start_s<S>, s50_rarl_s<S>, s50_s<S> for 50 + 350 + 100), which differ
-    only in where their start was stored (stage 3's: stage 2's last.pt, which holds the same
-    weights as the iter_NNNN.pt the shipped runs name: the trainer writes both from one state)."""
+    budget500_s<S> for 150 + 250 + 100; s100_start_s<S>, s100_rarl_s<S>, s100_s<S> for 100 + 300 +
+    100; s50_start_s<S>, s50_rarl_s<S>, s50_s<S> for 50 + 350 + 100), which differ only in where
+    their start was stored (stage 3's: stage 2's last.pt, which holds the same weights as the
+    iter_NNNN.pt the shipped runs name: the trainer writes both from one state)."""
     from cz150_marl.training.stages import stage_plan
 
     t2 = _t2_check()
@@ -207,7 +247,8 @@ def test_t2_check_reports_the_seed_a_run_trained_with(tmp_path):
 
 def test_train_modes_share_the_train_base(compose_conf):
     for mode in ("rarl", "stochastic", "adversary_vs_uic"):
-        assert run_config(compose_conf, f"train={mode}").train == TrainConfig(mode=mode)
+        cfg = run_config(compose_conf, f"train={mode}", "recipe=single")
+        assert cfg.train == TrainConfig(mode=mode)
     for mode in ("adversary_vs_policy", "aircraft_vs_adversaries"):  # they need opponents
         cfg = run_config(compose_conf, f"train={mode}", "train.opponents=[runs/a]")
         assert cfg.train == TrainConfig(mode=mode, opponents=("runs/a",))
@@ -229,7 +270,7 @@ def test_yaml_files_hold_no_copy_of_the_defaults():
 def test_register_configs_is_idempotent(compose_conf):
     register_configs()
     register_configs()
-    assert run_config(compose_conf) == RunConfig()
+    assert run_config(compose_conf, "recipe=single") == RunConfig()
 
 
 @pytest.mark.slow
