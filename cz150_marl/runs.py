@@ -30,8 +30,8 @@ from typing import Any
 
 from cz150_marl.training.config import RunConfig, run_config_from_dict
 
-__all__ = ["RunError", "delivering_dir", "finished_run", "load_run_config", "resolve_checkpoint",
-           "stage_names", "train_seconds"]
+__all__ = ["RunError", "delivering_dir", "finished_run", "iterations_before",
+           "load_run_config", "resolve_checkpoint", "stage_names", "train_seconds"]
 
 
 class RunError(ValueError):
@@ -59,6 +59,22 @@ def delivering_dir(run_dir: str | Path) -> Path:
     run_dir = Path(run_dir)
     names = stage_names(run_dir)
     return delivering_dir(run_dir / names[-1]) if names else run_dir
+
+
+def iterations_before(run_dir: str | Path) -> int:
+    """Training iterations a staged run spent before its delivering stage (the earlier stages'
+    shares of its ``train.n_iter``, recursively); 0 for a plain run. A checkpoint's iteration
+    plus this is its iteration in the staged run (evaluate.py's N_iter column).
+    """
+    run_dir = Path(run_dir)
+    names = stage_names(run_dir)
+    if not names:
+        return 0
+    from omegaconf import OmegaConf
+
+    data = OmegaConf.to_container(OmegaConf.load(run_dir / "config.yaml"), resolve=True)
+    return (sum(run_config_from_dict(data).stage_iterations[:-1])
+            + iterations_before(run_dir / names[-1]))
 
 
 def load_run_config(run_dir: str | Path) -> RunConfig:

@@ -29,7 +29,7 @@ import torch
 
 from cz150_marl.aircraft import AircraftParams
 from cz150_marl.envs.config import EnvConfig
-from cz150_marl.runs import load_run_config, resolve_checkpoint, stage_names
+from cz150_marl.runs import iterations_before, load_run_config, resolve_checkpoint, stage_names
 from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.config import RunConfig
 from cz150_marl.training.models import DeterministicPolicy, load_policy, make_actor, policy_net
@@ -185,6 +185,8 @@ def controller_from_run(run_dir: str | Path, checkpoint: str | int = "final",
     if "aircraft" not in cfg.trained_groups:
         raise ValueError(f"{run_dir}: train.mode={cfg.train.mode} trains no aircraft policy")
     pol, n_iter, path = load_group_policy(run_dir, checkpoint, "aircraft", device, cfg)
+    before = iterations_before(run_dir)  # a staged run: its iteration, not its last stage's
+    n_iter += before
     method = METHOD_LABELS.get(cfg.train.mode, cfg.train.mode)
     members = getattr(pol.net, "members", None)
     if (run_dir / "ensemble.json").is_file() and members is not None:
@@ -195,7 +197,7 @@ def controller_from_run(run_dir: str | Path, checkpoint: str | int = "final",
         name=f"{method}-{n_iter}-s{cfg.seed}", method=method, kind="rl", n_iter=n_iter,
         seed=cfg.seed, run_dir=str(run_dir), checkpoint=str(path), train_mode=cfg.train.mode,
         factory=lambda num_envs, config, aircraft, dev, _p=pol: _p.to(dev),
-        info={"nominal_n_iter": cfg.train.n_iter, "env": cfg.env},
+        info={"nominal_n_iter": before + cfg.train.n_iter, "env": cfg.env},
     )
 
 

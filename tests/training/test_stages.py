@@ -109,6 +109,7 @@ def test_runs_read_a_staged_run_as_its_last_stage(tmp_path: Path):
     assert runs.load_run_config(tmp_path).train.mode == "rarl"
     assert runs.resolve_checkpoint(tmp_path) == tmp_path / "b" / "policies" / "aircraft.pt"
     assert runs.train_seconds(tmp_path) == pytest.approx(3.5)
+    assert runs.iterations_before(tmp_path) == 1 and runs.iterations_before(tmp_path / "b") == 0
     assert runs.stage_names(tmp_path / "b") == [] and runs.delivering_dir(tmp_path / "b") == \
         tmp_path / "b"
 

@@ -84,6 +84,10 @@ def test_staged_run_stochastic_then_rarl(compose_conf, tmp_path: Path) -> None:
     assert runs.load_run_config(tmp_path).train.mode == "rarl"
     assert runs.resolve_checkpoint(tmp_path) == b / "policies" / "aircraft.pt"
     assert load_policy(runs.resolve_checkpoint(tmp_path))(torch.zeros(3, 30)).shape == (3, 4)
+    # evaluate.py labels it with the staged run's iterations (1 + 1), not its last stage's
+    from cz150_marl.evaluation.policies import controller_from_run
+
+    assert controller_from_run(tmp_path).n_iter == 2 and controller_from_run(b).n_iter == 1
     # the same staged run again: both stages finished, nothing trained
     before = {p: (p / "metrics.csv").read_text() for p in (a, b)}
     cfg = run_config_from_dict(compose_conf("config", *line))
