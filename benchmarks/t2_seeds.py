@@ -4,14 +4,17 @@ Reads T2 evaluations of budget policies (evaluation directories whose policies, 
 seed, were flown on T2's trials in both conditions: one policy each, as
 ``benchmarks/t2_check.py`` writes them, or several from one ``evaluate.py runs=[...]``
 call) and prints, per seed, the adversarial MPE / MaxPE / failures and the stochastic MPE
-against T2's bars, which bars the seed misses, and the counts and means over seeds.
-``--figure PATH`` draws the four figures per seed beside their bars (matplotlib). By
-default it reads the shipped evaluations of the robust recipe's seeds 0-19
-(docs/learning.md, section 5).
+against T2's bars, which bars the seed misses, and the counts and means over seeds; then the
+means over disjoint groups of ``--group`` seeds in seed order (4 by default), each against the
+bars: the paper's own protocol, whose 4.21 m and 6.46 m are the means of four policies of one
+configuration (its Table IV: MaxPE 6.66, 6.62, 5.78 and 6.76 m). ``--figure PATH`` draws the
+four figures per seed beside their bars (matplotlib). By default it reads the shipped
+evaluations of the robust recipe's seeds 0-19 (docs/learning.md, section 5).
 
 Usage:
     python benchmarks/t2_seeds.py [--figure t2_seeds.png] [--json]
     python benchmarks/t2_seeds.py outputs/t2_s*/evaluation          # your own t2_check runs
+    python benchmarks/t2_seeds.py --group 5                         # groups of five seeds
 """
 
 from __future__ import annotations
@@ -75,6 +78,51 @@ def score(rows: list[dict]) -> dict:
             "mean": {f"{c}/{m}": sum(r[f"{c}/{m}"] for r in rows) / n for c, m, _ in TARGETS}}
 
 
+def groups(rows: list[dict], size: int) -> list[dict]:
+    """Means over consecutive disjoint groups of ``size`` rows (in the rows' order; a last,
+    smaller group is left out), each with the bars it misses: the paper's Table IV protocol
+    for ``size`` = 4 (its figures are means of four policies)."""
+    out = []
+    for i in range(0, len(rows) - size + 1, size):
+        part = rows[i:i + size]
+        mean = {f"{c}/{m}": sum(r[f"{c}/{m}"] for r in part) / size for c, m, _ in TARGETS}
+        out.append({"seeds": [r["seed"] for r in part], "mean": mean,
+                    "missed": [f"{c}/{m}" for c, m, b in TARGETS if mean[f"{c}/{m}"] > b]})
+    return out
+
+
+#: Above this many sets of seeds, :func:`subset_share` draws this many at random instead.
+MAX_SUBSETS = 200_000
+
+
+def subset_share(rows: list[dict], size: int) -> float:
+    """The share of all sets of ``size`` rows whose means meet all four bars: how often a draw
+    of that many seeds would (the group means are one partition of them). Exact up to
+    :data:`MAX_SUBSETS` sets, else estimated from that many random ones (fixed seed); NaN
+    when there are fewer rows than ``size``."""
+    import math
+    import random
+    from itertools import combinations
+
+    if len(rows) < size:
+        return float("nan")
+    if math.comb(len(rows), size) <= MAX_SUBSETS:
+        parts = combinations(rows, size)
+    else:
+        rng = random.Random(0)
+        parts = (rng.sample(rows, size) for _ in range(MAX_SUBSETS))
+    hits = total = 0
+    for part in parts:
+        total += 1
+        hits += all(sum(r[f"{c}/{m}"] for r in part) / size <= b for c, m, b in TARGETS)
+    return hits / total
+
+
+def _cells(values: dict, names: list[str]) -> list[str]:
+    return [f"{100 * values[n]:.1f} %" if n.endswith("failure_rate") else f"{values[n]:.2f}"
+            for n in names]
+
+
 def figure(rows: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -107,32 +155,49 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("evals", nargs="*", type=Path,
                     help="evaluation directories, one policy each (default: the shipped seeds)")
     ap.add_argument("--figure", type=Path, help="write the per-seed figure (PNG) here")
+    ap.add_argument("--group", type=int, default=4,
+                    help="seeds per group for the group means (the paper's Table IV: 4)")
     ap.add_argument("--json", action="store_true", help="print one JSON line")
     args = ap.parse_args(argv)
+    if args.group < 1:
+        ap.error(f"--group must be at least 1, got {args.group}")
     dirs = args.evals or [REPO / d for d in SHIPPED]
     rows = sorted((r for d in dirs for r in load(d)), key=lambda r: r["seed"])
     seeds = [r["seed"] for r in rows]
     if len(set(seeds)) != len(seeds):
         ap.error(f"a seed appears twice among the evaluations: {seeds}")
     totals = score(rows)
+    grouped = groups(rows, args.group)
+    share = subset_share(rows, args.group)
     if args.figure:
         figure(rows, args.figure)
     if args.json:
-        print(json.dumps({"rows": rows, **totals}))
+        print(json.dumps({"rows": rows, **totals, "group": args.group, "groups": grouped,
+                          "subset_share": share}))
         return 0
     names = [f"{c}/{m}" for c, m, _ in TARGETS]
     print("| seed | " + " | ".join(LABELS[tuple(n.split("/"))] for n in names) + " | missed |")
     print("|---" * (len(names) + 2) + "|")
     for r in rows:
-        cells = [f"{100 * r[n]:.1f} %" if n.endswith("failure_rate") else f"{r[n]:.2f}"
-                 for n in names]
-        print(f"| {r['seed']} | " + " | ".join(cells) + f" | {', '.join(r['missed']) or '-'} |")
+        print(f"| {r['seed']} | " + " | ".join(_cells(r, names))
+              + f" | {', '.join(r['missed']) or '-'} |")
     mean = totals["mean"]
     print(f"\n{totals['all_four']} of {totals['seeds']} seeds meet all four bars; per bar: "
           + ", ".join(f"{LABELS[tuple(n.split('/'))]} {k}" for n, k in totals["per_bar"].items()))
     print("mean over seeds: " + ", ".join(
         f"{LABELS[tuple(n.split('/'))]} " + (f"{100 * v:.2f} %" if n.endswith("failure_rate")
                                              else f"{v:.2f} m") for n, v in mean.items()))
+    if grouped:
+        print(f"\nmeans over groups of {args.group} seeds (the paper's Table IV protocol for 4):")
+        print("| seeds | " + " | ".join(LABELS[tuple(n.split("/"))] for n in names)
+              + " | missed |")
+        print("|---" * (len(names) + 2) + "|")
+        for g in grouped:
+            seeds = f"{g['seeds'][0]}-{g['seeds'][-1]}" if len(g["seeds"]) > 1 else g["seeds"][0]
+            print(f"| {seeds} | " + " | ".join(_cells(g["mean"], names))
+                  + f" | {', '.join(g['missed']) or '-'} |")
+        print(f"{sum(not g['missed'] for g in grouped)} of {len(grouped)} groups meet all four "
+              f"bars; of all sets of {args.group} of these seeds, {100 * share:.1f} % do")
     return 0
 
 

@@ -74,3 +74,23 @@ def test_shipped_seeds() -> None:
     rows = [r for d in mod.SHIPPED for r in mod.load(REPO / d)]
     assert sorted(r["seed"] for r in rows) == list(range(20))
     assert {(r["trials"], r["base_seed"]) for r in rows} == {(1000, 1000000)}
+
+
+def test_group_means_and_subset_share(tmp_path) -> None:
+    """Means over disjoint groups of seeds (the paper's four policies per configuration), the
+    bars each group misses, and the share of all seed sets of that size meeting all four."""
+    mod = _module()
+    dirs = [_write(tmp_path, f"s{s}", s, (2.0, maxpe, 0.002), 1.9)
+            for s, maxpe in enumerate((6.0, 6.8, 6.2, 6.0, 7.0))]
+    rows = sorted((r for d in dirs for r in mod.load(d)), key=lambda r: r["seed"])
+    grouped = mod.groups(rows, 2)  # seeds (0, 1), (2, 3); seed 4 left out
+    assert [g["seeds"] for g in grouped] == [[0, 1], [2, 3]]
+    assert grouped[0]["mean"]["adversarial/maxpe_mean"] == pytest.approx(6.4)
+    assert [g["missed"] for g in grouped] == [[], []]
+    # of the 10 pairs, the four with seed 4 (6.5-6.9 m) and (1, 2) (6.5 m) miss the MaxPE bar
+    assert mod.subset_share(rows, 2) == pytest.approx(0.5)
+    assert mod.groups(rows, 6) == [] and mod.subset_share(rows, 6) != mod.subset_share(rows, 6)
+    mod.MAX_SUBSETS = 3  # sampled instead of enumerated: still a share in [0, 1]
+    assert 0.0 <= mod.subset_share(rows, 2) <= 1.0
+    with pytest.raises(SystemExit):
+        mod.main([str(d) for d in dirs] + ["--group", "0"])
