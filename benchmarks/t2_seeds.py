@@ -123,7 +123,7 @@ def _cells(values: dict, names: list[str]) -> list[str]:
             for n in names]
 
 
-def figure(rows: list[dict], path: Path) -> None:
+def figure(rows: list[dict], path: Path, grouped: list[dict] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -138,13 +138,22 @@ def figure(rows: list[dict], path: Path) -> None:
         ax.scatter(seeds, vals, c=colors, s=22, zorder=3)
         ax.axhline(scale * bound, color="k", lw=1, ls="--", label="T2 bar")
         ax.axhline(sum(vals) / len(vals), color="tab:gray", lw=1, label="mean over seeds")
+        for i, g in enumerate(grouped or []):
+            v = g["mean"][f"{cond}/{metric}"]
+            ax.hlines(scale * v, g["seeds"][0] - 0.4, g["seeds"][-1] + 0.4, lw=2.5,
+                      color="tab:green" if v <= bound else "tab:orange",
+                      label=f"mean of {len(g['seeds'])} seeds" if i == 0 else None)
         ax.set_title(LABELS[(cond, metric)])
         ax.set_xlabel("seed")
         ax.set_ylabel("%" if metric == "failure_rate" else "m")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"T2 per seed ({sum(not r['missed'] for r in rows)} of {len(rows)} meet "
-                 "all four bars; red: a bar missed)", fontsize=10)
+    title = (f"T2 per seed ({sum(not r['missed'] for r in rows)} of {len(rows)} meet all four "
+             "bars; red: a bar missed)")
+    if grouped:
+        title += (f"; groups of {len(grouped[0]['seeds'])}: "
+                  f"{sum(not g['missed'] for g in grouped)} of {len(grouped)} meet all four")
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -170,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     grouped = groups(rows, args.group)
     share = subset_share(rows, args.group)
     if args.figure:
-        figure(rows, args.figure)
+        figure(rows, args.figure, grouped)
     if args.json:
         print(json.dumps({"rows": rows, **totals, "group": args.group, "groups": grouped,
                           "subset_share": share}))
