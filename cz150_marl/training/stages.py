@@ -7,8 +7,8 @@ command that sweeps, resumes and evaluates like a plain run. Each stage is a lis
 (``experiment=NAME`` and any ``key=value``) and a share of the staged run's ``train.n_iter``; its
 config is composed from ``conf/`` with
 
-    the stage's overrides + the command line's (without ``experiment``, ``recipe``,
-    ``train.n_iter`` and ``train.init_from``) + ``train.n_iter=<its share>``
+    the stage's overrides + the command line's (without ``experiment``, ``recipe``, ``train``
+    (the group), ``train.n_iter`` and ``train.init_from``) + ``train.n_iter=<its share>``
     + ``train.init_from=<the stage before>``
 
 so ``seed=3``, ``train.device=cuda`` or ``logging.progress=false`` on the command line reach
@@ -52,8 +52,9 @@ __all__ = ["Stage", "stage_plan", "stage_passthrough", "train_run", "train_stage
 
 log = logging.getLogger(__name__)
 #: Command-line keys that a staged run does not hand to its stages (it sets them itself; each
-#: stage's own experiment picks its recipe, one run).
-NOT_PASSED = ("experiment", "recipe", *STAGE_RESERVED_KEYS)
+#: stage's own experiment picks its train mode and its recipe, one run: ``train=rarl`` on the
+#: command line must not make the stochastic stage 1 RARL). ``train.<key>`` values pass.
+NOT_PASSED = ("experiment", "recipe", "train", *STAGE_RESERVED_KEYS)
 
 Compose = Callable[[Sequence[str]], dict[str, Any]]
 

@@ -79,6 +79,22 @@ def test_default_is_the_robust_recipe_in_three_stages(compose_conf):
     assert run_config(compose_conf, "train.n_iter=1000").stage_iterations == (100, 700, 200)
 
 
+@pytest.mark.parametrize("extra", [[], ["train=rarl"], ["experiment=robust_staged"],
+                                   ["recipe=rarl"]])
+def test_default_stages_compose_their_own_modes(compose_conf, extra):
+    """Each stage of ``python train.py seed=3`` composes its experiment's mode and recipe, also
+    when the command line names train=rarl, robust_staged or the recipe (not handed on)."""
+    from cz150_marl.training.stages import stage_plan
+
+    line = [*extra, "seed=3", "train.device=cpu"]
+    plan = stage_plan(run_config(compose_conf, *line), line, Path("/tmp/d"))
+    cfgs = [run_config(compose_conf, *stage.overrides) for stage in plan]
+    assert [(c.train.mode, c.train.n_iter, c.seed, c.stages) for c in cfgs] == [
+        ("stochastic", 50, 3, ()), ("rarl", 350, 3, ()), ("rarl", 100, 3, ())]
+    assert [stage.overrides[:1] for stage in plan] == [
+        ("experiment=robust_start",), ("experiment=robust",), ("experiment=robust_trim",)]
+
+
 @pytest.mark.parametrize("overrides", [
     ["train=stochastic"], ["train=adversary_vs_uic"],
     ["train=adversary_vs_policy", "train.opponents=[runs/a]"],

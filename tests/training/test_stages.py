@@ -63,8 +63,8 @@ def test_stage_iterations_add_up_to_n_iter():
 
 
 def test_passthrough_drops_what_the_staged_run_sets():
-    keep, start = stage_passthrough(["experiment=robust_staged", "recipe=rarl", "seed=3",
-                                     "train.n_iter=100",
+    keep, start = stage_passthrough(["experiment=robust_staged", "recipe=rarl", "train=rarl",
+                                     "seed=3", "train.n_iter=100",
                                      "train.init_from=runs/x", "stages.0.share=0.2",
                                      "+stages=[]", "logging.progress=false",
                                      "env.wind_speed_range=[0,5]"])
