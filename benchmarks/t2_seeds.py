@@ -9,7 +9,7 @@ means over disjoint groups of ``--group`` seeds in seed order (4 by default), ea
 bars: the paper's own protocol, whose 4.21 m and 6.46 m are the means of four policies of one
 configuration (its Table IV: MaxPE 6.66, 6.62, 5.78 and 6.76 m). ``--figure PATH`` draws the
 four figures per seed beside their bars (matplotlib). By default it reads the shipped
-evaluations of the robust recipe's seeds 0-19 (docs/learning.md, section 5).
+evaluations of the robust recipe's seeds 0-27 (docs/learning.md, section 5).
 
 Usage:
     python benchmarks/t2_seeds.py [--figure t2_seeds.png] [--json]
@@ -29,11 +29,13 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 from t2_check import TARGETS  # noqa: E402  (the bars: one home)
 
-#: The shipped T2 evaluations of the robust recipe, seeds 0-19 (1000 test trials per
-#: condition, base seed 1,000,000, flight_computer=recommended).
+#: The shipped T2 evaluations of the robust recipe, seeds 0-27 (1000 test trials per
+#: condition, base seed 1,000,000, flight_computer=recommended); seeds 20-27 trained by
+#: ``python train.py seed=S``, the default, through t2_check.py (thirty-first session).
 SHIPPED = ([f"results/evaluations/eval_attitude_lead/test_lead05_s{s}" for s in range(10)]
            + [f"results/evaluations/eval_attitude_lead/t2_check_s{s}" for s in range(10, 14)]
-           + [f"results/evaluations/eval_staged/t2_check_s{s}" for s in range(14, 20)])
+           + [f"results/evaluations/eval_staged/t2_check_s{s}" for s in range(14, 20)]
+           + [f"results/evaluations/eval_default/t2_check_s{s}" for s in range(20, 28)])
 LABELS = {("adversarial", "mpe_mean"): "adv. MPE", ("adversarial", "maxpe_mean"): "adv. MaxPE",
           ("adversarial", "failure_rate"): "adv. failures",
           ("stochastic", "mpe_mean"): "stoch. MPE"}

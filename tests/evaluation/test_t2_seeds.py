@@ -69,10 +69,10 @@ def test_several_policies_in_one_evaluation(tmp_path) -> None:
 
 
 def test_shipped_seeds() -> None:
-    """The default list reads the twenty shipped budget policies, each on T2's test trials."""
+    """The default list reads the 28 shipped budget policies, each on T2's test trials."""
     mod = _module()
     rows = [r for d in mod.SHIPPED for r in mod.load(REPO / d)]
-    assert sorted(r["seed"] for r in rows) == list(range(20))
+    assert sorted(r["seed"] for r in rows) == list(range(28))
     assert {(r["trials"], r["base_seed"]) for r in rows} == {(1000, 1000000)}
 
 
