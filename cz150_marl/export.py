@@ -1065,6 +1065,13 @@ def export(run_dir: str | Path, checkpoint: str | Path | None = None,
     run = load_run(run_dir, checkpoint)
     trained = run.cfg
     run = dataclasses.replace(run, cfg=with_flight_computer(trained, flight_computer or {}))
+    meant = trained.train.flight_computer
+    if meant and any(getattr(run.cfg.env, k) != v
+                     for k, v in flight_computer_settings(meant).items()):
+        warnings.warn(f"{run.run_dir}: trained to be flown with flight computer {meant!r} "
+                      f"(train.flight_computer), but the sidecar describes the run's own "
+                      f"settings; add --flight-computer {meant} to export it as measured",
+                      stacklevel=2)
     core = make_core(run.cfg)
     module = FlightPolicy(run.aircraft, core, pwm=pwm).eval()
     out = Path(out) if out is not None else run.run_dir / "export" / "policy.onnx"

@@ -272,6 +272,27 @@ def test_export_without_pwm_with_flight_computer_overrides(run_dir, tmp_path, ca
     assert abs(flown["onnx"]["mpe"] - flown["torch"]["mpe"]) < 1e-3
 
 
+def test_export_warns_without_the_flight_computer_a_run_records(run_dir, tmp_path):
+    """A run whose train.flight_computer names a flight computer (the robust recipe's stage
+    3) warns when exported without it, and not with --flight-computer <it>."""
+    _need_deploy()
+    import shutil
+    import warnings
+
+    run = tmp_path / "meant"
+    shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("export"))
+    text = (run / "config.yaml").read_text()
+    assert "flight_computer: ''" in text
+    (run / "config.yaml").write_text(text.replace("flight_computer: ''",
+                                                  "flight_computer: recommended"))
+    with pytest.warns(UserWarning, match="--flight-computer recommended"):
+        E.export(run, out=tmp_path / "a.onnx", n_parity=0, verbose=False)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*train.flight_computer.*")
+        E.export(run, out=tmp_path / "b.onnx", n_parity=0, verbose=False,
+                 flight_computer=E.flight_computer_overrides(["recommended"]))
+
+
 def test_flight_computer_overrides_are_checked():
     assert E.flight_computer_overrides(["auto_trim_channels=[dA,dR]", "pitch_limiter=true",
                                         "turn_lead=8"]) == {

@@ -14,6 +14,7 @@ defaults:
   - _self_
 train:
   n_iter: 200
+  flight_computer: recommended   # recorded: evaluate.py and the export warn when it is not flown
 env:
   action_half_range: [0.47, 0.55, 0.55, 60.0]
   auto_trim: true

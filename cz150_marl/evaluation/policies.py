@@ -197,7 +197,8 @@ def controller_from_run(run_dir: str | Path, checkpoint: str | int = "final",
         name=f"{method}-{n_iter}-s{cfg.seed}", method=method, kind="rl", n_iter=n_iter,
         seed=cfg.seed, run_dir=str(run_dir), checkpoint=str(path), train_mode=cfg.train.mode,
         factory=lambda num_envs, config, aircraft, dev, _p=pol: _p.to(dev),
-        info={"nominal_n_iter": before + cfg.train.n_iter, "env": cfg.env},
+        info={"nominal_n_iter": before + cfg.train.n_iter, "env": cfg.env,
+              "flight_computer": cfg.train.flight_computer},
     )
 
 

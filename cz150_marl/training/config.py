@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cz150_marl.aircraft import AircraftParams, aircraft_from_dict
-from cz150_marl.envs.config import EnvConfig, env_config_from_dict
+from cz150_marl.envs.config import FLIGHT_COMPUTERS, EnvConfig, env_config_from_dict
 
 __all__ = ["PPOConfig", "TrainConfig", "LoggingConfig", "StageConfig", "RunConfig",
            "run_config_from_dict", "override_key", "TRAIN_MODES", "STAGE_RESERVED_KEYS",
@@ -133,6 +133,11 @@ class TrainConfig:
             ``aircraft_vs_adversaries`` plays the adversaries of all of them, each in an
             equal block of the adversary's envs (docs/training.md, "Training against
             frozen opponents"). Their observation layouts must be this run's.
+        flight_computer: the named flight computer
+            (:data:`~cz150_marl.envs.config.FLIGHT_COMPUTERS`) the run's policies are meant to be
+            flown with, e.g. ``recommended`` for the robust recipe's stage 3: recorded only
+            (training does not read it); evaluate.py warns when it flies such a run without
+            it, and the export when its sidecar lacks it. Empty: the run's own env.
         validation_adversary: a run directory or checkpoint whose frozen adversary also
             flies every learning-curve point's trials (the same seeds, adversarial
             uncertainty), logged as ``eval/adv_mpe``, ``eval/adv_maxpe``,
@@ -213,6 +218,7 @@ class TrainConfig:
     init_from: str = ""
     opponents: tuple[str, ...] = ()
     validation_adversary: str = ""
+    flight_computer: str = ""
 
 
 @dataclass(frozen=True)
@@ -304,6 +310,9 @@ class RunConfig:
                                        or "aircraft" not in TRAIN_MODES[t.mode][1]):
             raise ValueError("train.validation_adversary flies the learning-curve trials: it "
                              "needs train.eval_every > 0 and a trained aircraft")
+        if t.flight_computer and t.flight_computer not in FLIGHT_COMPUTERS:
+            raise ValueError(f"train.flight_computer must be empty or one of "
+                             f"{sorted(FLIGHT_COMPUTERS)}, got {t.flight_computer!r}")
         if not all(isinstance(o, str) and o for o in t.opponents):
             raise ValueError(f"train.opponents must be non-empty paths, got {t.opponents!r}")
         if t.population_policy not in POPULATION_POLICIES:

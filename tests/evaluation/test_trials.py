@@ -267,3 +267,30 @@ def test_unclipped_policy_reaches_limits_and_effort_counts_applied_command():
     rec = record_episode(core, free, int(seeds[0]), int(res["pattern"][0]))
     np.testing.assert_allclose(rec.cmd[:, 1], hi)
     np.testing.assert_allclose(rec.action[:, 1], (hi - rec.cmd_ref[:, 1]) / half, atol=1e-6)
+
+
+def test_a_run_meant_for_a_flight_computer_warns_when_flown_without_it(tmp_path, smoke_run,
+                                                                         compose_conf):
+    """A run recording train.flight_computer (the robust recipe's stage 3: recommended) gets
+    a warning when flown without those settings, and none with flight_computer=<it>."""
+    import shutil
+
+    from cz150_marl.evaluation.pipeline import collect_controllers
+
+    run = tmp_path / "meant"
+    shutil.copytree(smoke_run, run)
+    text = (run / "config.yaml").read_text()
+    assert "flight_computer: ''" in text
+    (run / "config.yaml").write_text(text.replace("flight_computer: ''",
+                                                  "flight_computer: recommended"))
+    bare = eval_config_from_dict({"runs": [str(run)], "baselines": []})
+    _, _, notes = collect_controllers(bare, torch.device("cpu"))
+    assert any("flight_computer=recommended" in n and "flown without it" in n for n in notes)
+    flown = eval_config_from_dict(compose_conf("evaluate", f"runs=[{run}]", "baselines=[]",
+                                               "flight_computer=recommended"))
+    _, _, notes = collect_controllers(flown, torch.device("cpu"))
+    assert not any("flown without it" in n for n in notes)
+    _, _, notes = collect_controllers(eval_config_from_dict({"runs": [str(smoke_run)],
+                                                             "baselines": []}),
+                                      torch.device("cpu"))
+    assert not any("flown without it" in n for n in notes)  # the smoke run records none

@@ -108,6 +108,16 @@ def test_other_modes_and_presets_train_one_run(compose_conf, overrides):
     assert cfg.stages == ()
 
 
+def test_stage_3_records_its_flight_computer(compose_conf):
+    """The robust recipe's stage 3 records the flight computer its policies are flown with
+    (read by evaluate.py and the export only); a name that is none fails naming the key."""
+    assert run_config(compose_conf, "experiment=robust_trim").train.flight_computer == \
+        "recommended"
+    assert run_config(compose_conf, "experiment=robust").train.flight_computer == ""
+    with pytest.raises(ValueError, match="train.flight_computer"):
+        run_config(compose_conf, "experiment=robust_trim", "train.flight_computer=recomended")
+
+
 def test_a_misspelt_recipe_fails(compose_conf):
     with pytest.raises(Exception, match="recipe"):
         compose_conf("config", "recipe=singel")
@@ -149,7 +159,8 @@ QUICK_KEYS = {"train.mode", "env.uncertainty", "train.n_iter", "train.n_envs",
                                                "ppo.lr"}
      | {"env.action_half_range", "env.stochastic_dwell", "env.dwell_time",
         "train.adversary_share", "env.reward.k1_airspeed", "env.reward.k_path",
-        "env.auto_trim", "env.auto_trim_channels", "env.auto_trim_limit", "env.bank_limiter"}),
+        "env.auto_trim", "env.auto_trim_channels", "env.auto_trim_limit", "env.bank_limiter",
+        "train.flight_computer"}),
     (["experiment=smoke"], {"train.n_iter", "train.n_envs", "train.compile_env",
                             "train.compile_update", "train.compile_policy", "train.eval_trials",
                             "ppo.n_steps", "ppo.n_epochs"}),
@@ -181,9 +192,10 @@ def test_experiment_paper_values(compose_conf):
     # stage 2: the shipped best policy's run also named its start and kept the best iterate
     ("robust", "kpath05_hold_corners_airspeed500_s4", {"seed", "train.init_from",
                                                         "train.select_best"}),
-    # stage 3: likewise, from stage 2's iterate 500 (and it printed its progress)
+    # stage 3: likewise, from stage 2's iterate 500 (and it printed its progress); the preset
+    # also records the flight computer its policies are flown with (train.flight_computer)
     ("robust_trim", "trimbank_he47_s4", {"seed", "train.init_from", "train.select_best",
-                                         "logging.progress"}),
+                                         "logging.progress", "train.flight_computer"}),
 ])
 @pytest.mark.slow
 def test_robust_presets_are_the_shipped_recipe(compose_conf, preset, run, differ):
@@ -241,7 +253,8 @@ def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, stages, prefi
                                  .read_text())
         cfg = run_config(compose_conf, *stage.overrides)
         differ = changed(cfg, run_config_from_dict(shipped))
-        assert differ <= {"train.init_from"}, (name, differ)
+        # stage 3 now records the flight computer it is flown with (not read in training)
+        assert differ <= {"train.init_from", "train.flight_computer"}, (name, differ)
         modes.append((cfg.train.mode, cfg.train.n_iter))
     assert modes == [("stochastic", stages[0]), ("rarl", stages[1]), ("rarl", stages[2])]
     assert sum(n for _, n in modes) == t2.BUDGET
