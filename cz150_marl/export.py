@@ -93,6 +93,7 @@ from cz150_marl.envs.config import (
     FLIGHT_COMPUTER_FIELDS,
     FLIGHT_COMPUTERS,
     env_config_from_dict,
+    flies_flight_computer,
     flight_computer_settings,
 )
 from cz150_marl.envs.core import WIND_REF_MAX_SCALE, WIND_REF_MIN_COS, GameCore
@@ -1066,8 +1067,7 @@ def export(run_dir: str | Path, checkpoint: str | Path | None = None,
     trained = run.cfg
     run = dataclasses.replace(run, cfg=with_flight_computer(trained, flight_computer or {}))
     meant = trained.train.flight_computer
-    if meant and any(getattr(run.cfg.env, k) != v
-                     for k, v in flight_computer_settings(meant).items()):
+    if meant and not flies_flight_computer(run.cfg.env, meant):
         warnings.warn(f"{run.run_dir}: trained to be flown with flight computer {meant!r} "
                       f"(train.flight_computer), but the sidecar describes the run's own "
                       f"settings; add --flight-computer {meant} to export it as measured",

@@ -27,7 +27,7 @@ from cz150_marl.uncertainty import MODES
 __all__ = ["RewardConfig", "TerminationConfig", "InitialOffsetConfig", "EnvConfig",
            "OBSERVATION_FIELDS", "INTEGRATOR_FIELDS", "ANTICIPATION_FIELDS",
            "FLIGHT_COMPUTER_FIELDS", "FLIGHT_COMPUTER_LAYERS", "FLIGHT_COMPUTERS",
-           "flight_computer_settings", "WIND_REFERENCES",
+           "flight_computer_settings", "flies_flight_computer", "WIND_REFERENCES",
            "env_config_from_dict"]
 
 #: Settings of ``env.wind_reference``: where the wind-corrected attitude reference applies.
@@ -639,6 +639,14 @@ def flight_computer_settings(name: str) -> dict[str, Any]:
         out.update({f: getattr(default, f) for f in FLIGHT_COMPUTER_LAYERS[layer]})
         out.update(values)
     return out
+
+
+def flies_flight_computer(env: EnvConfig, name: str) -> bool:
+    """Whether ``env`` holds every setting of the named flight computer
+    (:func:`flight_computer_settings`): what evaluate.py and the export check against a run's
+    ``train.flight_computer``.
+    """
+    return all(getattr(env, k) == v for k, v in flight_computer_settings(name).items())
 
 
 def env_config_from_dict(data: dict[str, Any]) -> EnvConfig:

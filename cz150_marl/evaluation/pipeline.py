@@ -32,7 +32,7 @@ from cz150_marl.envs.config import (
     INTERFACE_FIELDS,
     TRAINING_FIELDS,
     EnvConfig,
-    flight_computer_settings,
+    flies_flight_computer,
 )
 from cz150_marl.envs.core import GameCore
 from cz150_marl.evaluation.adversary import AdversaryInfo, resolve_adversary
@@ -108,15 +108,6 @@ def _observed_env(cfg: EvalConfig, c: Controller) -> EnvConfig:
     return env
 
 
-def flies_flight_computer(cfg: EvalConfig, c: Controller, name: str) -> bool:
-    """Whether controller ``c`` flies every setting of the named flight computer in this
-    evaluation (its observed env, :func:`_observed_env`, holds all of
-    :func:`~cz150_marl.envs.config.flight_computer_settings`).
-    """
-    env = _observed_env(cfg, c)
-    return all(getattr(env, k) == v for k, v in flight_computer_settings(name).items())
-
-
 class _Cores:
     """The cores of one condition: the evaluation env's, plus one per other aircraft interface
     (observation layout, action map) among the controllers (same world and trials, common
@@ -166,7 +157,7 @@ def collect_controllers(cfg: EvalConfig, device: torch.device
                 tag = f"+ {layer}" if on(cfg.env) else f"without {layer}"
                 c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
         meant = c.info.get("flight_computer")
-        if meant and not flies_flight_computer(cfg, c, meant):
+        if meant and not flies_flight_computer(_observed_env(cfg, c), meant):
             notes.append(f"{r}: trained to be flown with flight_computer={meant} (its "
                          f"train.flight_computer) but flown without it here; add "
                          f"flight_computer={meant} to fly it as measured (docs/evaluation.md)")
