@@ -105,6 +105,7 @@ from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.config import RunConfig, run_config_from_dict
 from cz150_marl.training.models import (
     GaussianPolicyNet,
+    MirrorPolicyNet,
     make_actor,
     policy_net,
     policy_net_from_blob,
@@ -208,7 +209,8 @@ class RunPolicy:
 
     Attributes:
         run_dir: the run directory. cfg: its :class:`RunConfig` (from ``config.yaml``).
-        aircraft: the aircraft's :class:`GaussianPolicyNet` (eval mode, CPU, float32).
+        aircraft: the aircraft's policy net (eval mode, CPU, float32): a
+            :class:`GaussianPolicyNet`, or an ensemble or mirror-averaged net of them.
         adversary: the adversary's net from the same file or ``policies/adversary.pt``, or None.
         checkpoint: the file the weights came from. iteration: its training iteration.
         config_hash: :func:`config_hash` of ``cfg``.
@@ -266,7 +268,7 @@ def _net_from_policy_blob(path: Path, blob: dict[str, Any], obs_dim: int, act_di
         if (blob["obs_dim"], blob["act_dim"]) != (obs_dim, act_dim):
             raise ValueError(f"{path}: policy has obs_dim, act_dim = {blob['obs_dim']}, "
                              f"{blob['act_dim']}; the aircraft needs {obs_dim}, {act_dim}")
-        net = policy_net_from_blob(blob)  # a GaussianPolicyNet or an EnsemblePolicyNet
+        net = policy_net_from_blob(blob)  # Gaussian, ensemble or mirror-averaged
     except (KeyError, RuntimeError, TypeError) as exc:
         raise ValueError(f"{path}: not a valid cz150_marl policy file "
                          f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from exc
@@ -879,6 +881,7 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
                            "values as the observation's err_<name> before scaling)"}
         if cfg.env.integral_channels else None,
         "flight_computer": _flight_computer(trained or cfg, cfg),
+        "mirror_average": _mirror_average(run.aircraft),
         "envelope_protection": _envelope_protection(cfg.env),
         "path_integrator": _path_integrator(cfg.env),
         "turn_lead": _turn_lead(cfg.env),
@@ -894,6 +897,19 @@ def build_sidecar(run: RunPolicy, module: FlightPolicy, core: GameCore, onnx_pat
         },
         "parity": parity,
     }
+
+
+def _mirror_average(net: nn.Module) -> dict[str, Any] | None:
+    """What a mirror-averaged policy computes (``train.mirror_policy``), or None: the graph
+    holds it already, so a flight computer only needs to know it is there.
+    """
+    if not isinstance(net, MirrorPolicyNet):
+        return None
+    m = net.mean
+    return {"formula": "action = (mu(obs) + act_sign * mu(clip(obs_sign * obs + obs_offset, "
+                       "-1, 1))) / 2 on the normalised observation, inside the graph",
+            "obs_sign": m.obs_sign.tolist(), "obs_offset": m.obs_offset.tolist(),
+            "act_sign": m.act_sign.tolist()}
 
 
 def _envelope_protection(env: Any) -> dict[str, Any] | None:

@@ -15,7 +15,8 @@ __all__ = ["TRACKING_NAMES", "TRACKING_SCALE", "WIDE_TRACKING_SCALE", "TRACKING_
            "GROUND_VELOCITY_NAMES", "GROUND_VELOCITY_SCALE", "AIR_DATA_NAMES", "AIR_DATA_SCALE",
            "PREVIEW_NAMES", "PREVIEW_SCALE", "ORACLE_NAMES", "OBSERVATIONS",
            "aircraft_obs_names", "ADVERSARY_OBS_NAMES", "REWARD_TERMS", "KAPPA_SCALE",
-           "GAMMA_SCALE", "COMMAND_CHANNELS"]
+           "GAMMA_SCALE", "COMMAND_CHANNELS", "MIRRORED_CHANNELS", "ACTION_MIRROR",
+           "mirror_map"]
 
 #: Tracking error y_meas - y_ref (13): rates, airspeed, attitude, path-frame position, f_b.
 TRACKING_NAMES = (
@@ -107,3 +108,47 @@ REWARD_TERMS = ("tracking_rates", "tracking_attitude", "tracking_position", "tra
                 "margin", "rate", "termination")
 KAPPA_SCALE = 0.02
 GAMMA_SCALE = 0.21
+
+
+#: Aircraft observation channels that change sign under the left-right mirror of the game
+#: (reflection in the aircraft's plane of symmetry: y, phi, psi, p, r, beta, the side force, a
+#: turn's curvature and the aileron and rudder commands flip; the longitudinal channels do
+#: not). A channel not named here keeps its sign (the margins, which the nearly symmetric
+#: command limits leave almost unchanged). docs/modelling.md, "The mirror-averaged policy".
+MIRRORED_CHANNELS = frozenset(
+    {f"err_{n}" for n in ("p", "r", "phi", "psi", "cross", "f_y", "vel_cross")}
+    | {f"int_{n}" for n in ("p", "r", "phi", "psi", "cross", "f_y")}
+    | {f"{c}_cmd_{k}" for c in ("dA", "dR") for k in ("ref", "prev")}
+    | {"kappa", "next_kappa", "beta"}
+    | {f"oracle_{n}" for n in ("dCY", "dCL", "dCN")})
+#: The mirror of the aircraft's action (dE, dA, dR, dT): aileron and rudder flip.
+ACTION_MIRROR = (1.0, -1.0, -1.0, 1.0)
+
+
+def mirror_map(names: tuple[str, ...], cmd_mid: tuple[float, ...],
+               cmd_half: tuple[float, ...]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The left-right mirror of a scaled aircraft observation, ``o' = sign * o + offset``.
+
+    Args:
+        names: the observation's channel names (:func:`aircraft_obs_names`).
+        cmd_mid, cmd_half: the command limits' mid-points and half-ranges (4 each, in
+            :data:`COMMAND_CHANNELS` order), with which the command channels are scaled,
+            ``(cmd - mid) / half``: the mirror of a command c is -c, so a flipped command
+            channel also moves by ``-2 mid / half``.
+
+    Returns:
+        (sign, offset), one entry per channel. Applied twice the map is the identity.
+    """
+    if len(cmd_mid) != 4 or len(cmd_half) != 4:
+        raise ValueError("cmd_mid and cmd_half need one entry per command channel (4)")
+    sign, offset = [], []
+    for name in names:
+        flip = name in MIRRORED_CHANNELS
+        sign.append(-1.0 if flip else 1.0)
+        channel, _, kind = name.partition("_cmd_")
+        if flip and kind:
+            i = COMMAND_CHANNELS.index(channel)
+            offset.append(-2.0 * float(cmd_mid[i]) / float(cmd_half[i]))
+        else:
+            offset.append(0.0)
+    return tuple(sign), tuple(offset)

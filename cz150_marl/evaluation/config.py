@@ -98,6 +98,10 @@ class EvalConfig:
             ``env.turn_blend``): ``trained`` (default) or ``env``; such controllers are
             labelled ``+ turn anticipation`` in the tables (shipped evaluations made before
             the blend existed say ``+ turn lead``).
+        mirror: fly every trained aircraft policy mirror-averaged
+            (:class:`~cz150_marl.training.models.MirrorPolicyNet`), as ``train.mirror_policy``
+            delivers it; for runs trained without it (a run that has it flies it anyway). Such
+            controllers are labelled ``+ mirror`` in the tables.
         adversary, example: nested configs. env, aircraft: evaluation environment.
 
     """
@@ -119,6 +123,7 @@ class EvalConfig:
     integrator: str = "trained"
     auto_trim: str = "trained"
     anticipation: str = "trained"
+    mirror: bool = False
     adversary: AdversaryConfig = field(default_factory=AdversaryConfig)
     example: ExampleConfig = field(default_factory=ExampleConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -146,6 +151,8 @@ class EvalConfig:
             if getattr(self, key) not in ("trained", "env"):
                 raise ValueError(f"{key} must be 'trained' or 'env', "
                                  f"got {getattr(self, key)!r}")
+        if not isinstance(self.mirror, bool):
+            raise ValueError(f"mirror must be true or false, got {self.mirror!r}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
 

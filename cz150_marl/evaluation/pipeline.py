@@ -61,6 +61,7 @@ from cz150_marl.evaluation.trials import (
     trial_patterns,
     trial_seeds,
 )
+from cz150_marl.training.models import DeterministicPolicy, MirrorPolicyNet
 
 __all__ = ["evaluate", "TRIAL_COLUMNS", "collect_controllers"]
 
@@ -134,6 +135,19 @@ class _Cores:
         return AdversaryView(policy, self.base)
 
 
+def _mirrored(c: Controller, cfg: EvalConfig, device: torch.device) -> Controller:
+    """``mirror=true``: controller c flying its policy mirror-averaged (unchanged if its
+    policy file is mirror-averaged already, as ``train.mirror_policy`` delivers it).
+    """
+    pol = c.factory(1, _observed_env(cfg, c), cfg.aircraft, device)
+    if isinstance(pol.net, MirrorPolicyNet):
+        return c
+    net = MirrorPolicyNet.for_env(pol.net, c.info["env"], cfg.aircraft)
+    mirrored = DeterministicPolicy(net).eval()
+    return dataclasses.replace(c, name=f"{c.name} + mirror", method=f"{c.method} + mirror",
+                               factory=lambda n, env, air, dev, _p=mirrored: _p.to(dev))
+
+
 def collect_controllers(cfg: EvalConfig, device: torch.device
                         ) -> tuple[list[Controller], list[Path], list[str]]:
     """Controllers from the input runs + baselines; adversary runs among the inputs; warnings."""
@@ -156,6 +170,8 @@ def collect_controllers(cfg: EvalConfig, device: torch.device
                     getattr(c.info["env"], f) != getattr(cfg.env, f) for f in fields):
                 tag = f"+ {layer}" if on(cfg.env) else f"without {layer}"
                 c = dataclasses.replace(c, name=f"{c.name} {tag}", method=f"{c.method} {tag}")
+        if cfg.mirror:
+            c = _mirrored(c, cfg, device)
         meant = c.info.get("flight_computer")
         if meant and not flies_flight_computer(_observed_env(cfg, c), meant):
             notes.append(f"{r}: trained to be flown with flight_computer={meant} (its "

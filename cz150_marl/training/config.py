@@ -138,6 +138,12 @@ class TrainConfig:
             flown with, e.g. ``recommended`` for the robust recipe's stage 3: recorded only
             (training does not read it); evaluate.py warns when it flies such a run without
             it, and the export when its sidecar lacks it. Empty: the run's own env.
+        mirror_policy: deliver the aircraft's policy mirror-averaged
+            (:class:`~cz150_marl.training.models.MirrorPolicyNet`: the mean of its action and
+            the mirror of its action in the mirrored situation), in ``policies/aircraft.pt``
+            and so in evaluation and the ONNX export; checkpoints, warm starts and the
+            learning curve keep the trained net itself (docs/training.md, "The
+            mirror-averaged policy"). The robust recipe's stage 3 sets it.
         validation_adversary: a run directory or checkpoint whose frozen adversary also
             flies every learning-curve point's trials (the same seeds, adversarial
             uncertainty), logged as ``eval/adv_mpe``, ``eval/adv_maxpe``,
@@ -219,6 +225,7 @@ class TrainConfig:
     opponents: tuple[str, ...] = ()
     validation_adversary: str = ""
     flight_computer: str = ""
+    mirror_policy: bool = False
 
 
 @dataclass(frozen=True)
@@ -313,6 +320,12 @@ class RunConfig:
         if t.flight_computer and t.flight_computer not in FLIGHT_COMPUTERS:
             raise ValueError(f"train.flight_computer must be empty or one of "
                              f"{sorted(FLIGHT_COMPUTERS)}, got {t.flight_computer!r}")
+        if not isinstance(t.mirror_policy, bool):
+            raise ValueError(f"train.mirror_policy must be true or false, got "
+                             f"{t.mirror_policy!r}")
+        if t.mirror_policy and "aircraft" not in TRAIN_MODES[t.mode][1]:
+            raise ValueError(f"train.mirror_policy mirrors the aircraft's policy: "
+                             f"train.mode={t.mode} trains none")
         if not all(isinstance(o, str) and o for o in t.opponents):
             raise ValueError(f"train.opponents must be non-empty paths, got {t.opponents!r}")
         if t.population_policy not in POPULATION_POLICIES:

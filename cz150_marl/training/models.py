@@ -25,7 +25,8 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
-__all__ = ["mlp", "GaussianPolicyNet", "EnsemblePolicyNet", "make_actor", "make_critic",
+__all__ = ["mlp", "GaussianPolicyNet", "EnsemblePolicyNet", "MirrorPolicyNet", "make_actor",
+           "make_critic",
            "DeterministicPolicy", "save_policy", "load_policy", "policy_net_from_blob",
            "smoothness_penalty"]
 
@@ -107,6 +108,84 @@ class EnsemblePolicyNet(nn.Module):
         return loc, std.expand_as(loc)
 
 
+class _MirrorAverage(nn.Module):
+    def __init__(self, base: nn.Module, obs_sign: torch.Tensor, obs_offset: torch.Tensor,
+                 act_sign: torch.Tensor) -> None:
+        super().__init__()
+        self.base = base
+        self.register_buffer("obs_sign", obs_sign)
+        self.register_buffer("obs_offset", obs_offset)
+        self.register_buffer("act_sign", act_sign)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        mirrored = (obs * self.obs_sign + self.obs_offset).clamp(-1.0, 1.0)
+        return 0.5 * (self.base.mean(obs) + self.act_sign * self.base.mean(mirrored))
+
+
+class MirrorPolicyNet(nn.Module):
+    """The mirror-averaged policy of a net (``train.mirror_policy``; evaluate.py
+    ``mirror=true``): ``mean(o) = (mu(o) + A mu(M o)) / 2``, where ``M`` is the left-right
+    mirror of the scaled observation (``M o = sign * o + offset``,
+    :func:`cz150_marl.envs.channels.mirror_map`, clipped to [-1, 1] as the env clips) and
+    ``A`` the mirror of the action (aileron and rudder flip,
+    :data:`~cz150_marl.envs.channels.ACTION_MIRROR`). The aircraft is (nearly) symmetric
+    about its plane of symmetry, so the mirrored answer to the mirrored situation is a second
+    opinion on the same situation; averaging the two is an ensemble of two that costs one
+    network (docs/modelling.md, "The mirror-averaged policy"). Like :class:`EnsemblePolicyNet`
+    it stands wherever a :class:`GaussianPolicyNet` is flown; ``scale`` is the base net's.
+
+    Args:
+        base: a :class:`GaussianPolicyNet` or :class:`EnsemblePolicyNet`.
+        obs_sign, obs_offset: the observation mirror (obs_dim each). act_sign: the action
+            mirror (act_dim).
+    """
+
+    def __init__(self, base: nn.Module, obs_sign: Any, obs_offset: Any, act_sign: Any) -> None:
+        super().__init__()
+        if isinstance(base, MirrorPolicyNet):
+            raise ValueError("the net is mirror-averaged already")
+        self.obs_dim, self.act_dim, self.hidden = base.obs_dim, base.act_dim, base.hidden
+        ref = next(base.parameters())
+        vectors = [torch.as_tensor(v, dtype=ref.dtype, device=ref.device).reshape(-1)
+                   for v in (obs_sign, obs_offset, act_sign)]
+        if vectors[0].numel() != self.obs_dim or vectors[1].numel() != self.obs_dim:
+            raise ValueError(f"the observation mirror needs {self.obs_dim} entries, got "
+                             f"{vectors[0].numel()} signs and {vectors[1].numel()} offsets")
+        if vectors[2].numel() != self.act_dim:
+            raise ValueError(f"the action mirror needs {self.act_dim} entries, got "
+                             f"{vectors[2].numel()}")
+        self.mean = _MirrorAverage(base, *vectors)  # owns the base (each parameter saved once)
+
+    @property
+    def base(self) -> nn.Module:
+        """The net that is mirror-averaged."""
+        return self.mean.base
+
+    @property
+    def members(self) -> nn.ModuleList | None:
+        """The base ensemble's members (None for a single net)."""
+        return getattr(self.base, "members", None)
+
+    @classmethod
+    def for_env(cls, base: nn.Module, env: Any, aircraft: Any) -> MirrorPolicyNet:
+        """The mirror-averaged ``base`` for the aircraft observation of an
+        :class:`~cz150_marl.envs.config.EnvConfig` (its channels) and the command limits of
+        :class:`~cz150_marl.aircraft.AircraftParams` ``aircraft``.
+        """
+        from cz150_marl.envs.channels import ACTION_MIRROR, mirror_map
+        from cz150_marl.physics.actuators import command_limits
+
+        lo, hi = command_limits(aircraft)
+        sign, offset = mirror_map(tuple(env.aircraft_obs_names), (0.5 * (lo + hi)).tolist(),
+                                  (0.5 * (hi - lo)).tolist())
+        return cls(base, sign, offset, ACTION_MIRROR)
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc = self.mean(obs)
+        _, std = self.base(obs)
+        return loc, std
+
+
 def make_actor(group: str, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (64, 64),
                log_std_init: float = 0.0) -> ProbabilisticActor:
     """Stochastic actor reading (group, "observation") and writing (group, "action") and
@@ -177,21 +256,25 @@ def smoothness_penalty(net: GaussianPolicyNet, coef: float,
     return penalty
 
 
-def save_policy(path: str | Path, net: GaussianPolicyNet | EnsemblePolicyNet,
+def save_policy(path: str | Path, net: GaussianPolicyNet | EnsemblePolicyNet | MirrorPolicyNet,
                 metadata: dict[str, Any]) -> None:
-    """Save a policy net (or an ensemble: ``members`` says how many) with the metadata needed
-    to rebuild it (atomic write).
+    """Save a policy net (or an ensemble: ``members`` says how many; mirror-averaged:
+    ``mirror``) with the metadata needed to rebuild it (atomic write).
     """
     from cz150_marl.training.checkpoint import atomic_save
 
     blob = {"state_dict": net.state_dict(), "obs_dim": net.obs_dim, "act_dim": net.act_dim,
             "hidden": list(net.hidden), "metadata": metadata}
-    if isinstance(net, EnsemblePolicyNet):
-        blob["members"] = len(net.members)
+    base = net.base if isinstance(net, MirrorPolicyNet) else net
+    if isinstance(base, EnsemblePolicyNet):
+        blob["members"] = len(base.members)
+    if isinstance(net, MirrorPolicyNet):
+        blob["mirror"] = True
     atomic_save(blob, path)
 
 
-def policy_net_from_blob(blob: dict[str, Any]) -> GaussianPolicyNet | EnsemblePolicyNet:
+def policy_net_from_blob(blob: dict[str, Any]
+                         ) -> GaussianPolicyNet | EnsemblePolicyNet | MirrorPolicyNet:
     """Rebuild the net of a :func:`save_policy` file's contents (KeyError / RuntimeError /
     TypeError when it is not one).
     """
@@ -201,6 +284,9 @@ def policy_net_from_blob(blob: dict[str, Any]) -> GaussianPolicyNet | EnsemblePo
                                             for _ in range(int(blob["members"]))])
     else:
         net = GaussianPolicyNet(*dims)
+    if blob.get("mirror"):
+        net = MirrorPolicyNet(net, torch.ones(dims[0]), torch.zeros(dims[0]),
+                              torch.ones(dims[1]))
     net.load_state_dict(blob["state_dict"])
     return net
 

@@ -43,6 +43,7 @@ from cz150_marl.training.checkpoint import atomic_save, load_file, rng_state, se
 from cz150_marl.training.config import RunConfig
 from cz150_marl.training.models import (
     DeterministicPolicy,
+    MirrorPolicyNet,
     make_actor,
     make_critic,
     policy_net,
@@ -558,8 +559,10 @@ class Trainer:
     def save_policies(self) -> None:
         meta = {"config": self.cfg.to_dict(), "iteration": self.iteration}
         for g in self.env.groups:
-            save_policy(self.run_dir / "policies" / f"{g}.pt", policy_net(self.actor[g]),
-                        {**meta, "group": g})
+            net = policy_net(self.actor[g])
+            if g == "aircraft" and self.cfg.train.mirror_policy:
+                net = MirrorPolicyNet.for_env(net, self.cfg.env, self.cfg.aircraft)
+            save_policy(self.run_dir / "policies" / f"{g}.pt", net, {**meta, "group": g})
 
     # ---------------------------------------------------------------- logging
     def _log(self, row: dict[str, Any]) -> None:

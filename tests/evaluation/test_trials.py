@@ -294,3 +294,36 @@ def test_a_run_meant_for_a_flight_computer_warns_when_flown_without_it(tmp_path,
                                                              "baselines": []}),
                                       torch.device("cpu"))
     assert not any("flown without it" in n for n in notes)  # the smoke run records none
+
+
+def test_mirror_flies_a_runs_policy_mirror_averaged_once(tmp_path, smoke_run):
+    """evaluate.py mirror=true: a plain run's policy is wrapped (labelled "+ mirror", the
+    mean of its action and the mirror of its mirrored answer); a run whose policy file is
+    mirror-averaged already (train.mirror_policy) is flown as it is, not mirrored twice."""
+    import shutil
+
+    from cz150_marl.aircraft import AircraftParams
+    from cz150_marl.evaluation.pipeline import collect_controllers
+    from cz150_marl.training.models import MirrorPolicyNet, load_policy, save_policy
+
+    cfg = eval_config_from_dict({"runs": [str(smoke_run)], "baselines": [], "mirror": True})
+    (c,), _, _ = collect_controllers(cfg, torch.device("cpu"))
+    assert c.name == "Adversarial-2-s0 + mirror" and c.method.endswith("+ mirror")
+    pol = c.factory(1, cfg.env, cfg.aircraft, torch.device("cpu"))
+    assert isinstance(pol.net, MirrorPolicyNet)
+    plain = load_policy(smoke_run / "policies" / "aircraft.pt")
+    obs = 1.4 * torch.rand(6, plain.net.obs_dim, dtype=torch.float64) - 0.7
+    m = pol.net.mean
+    torch.testing.assert_close(
+        pol(obs), 0.5 * (plain(obs) + m.act_sign * plain((obs * m.obs_sign + m.obs_offset)
+                                                         .clamp(-1, 1))))
+    run = tmp_path / "mirrored"
+    shutil.copytree(smoke_run, run)
+    net = MirrorPolicyNet.for_env(plain.net, cfg.env, AircraftParams())
+    save_policy(run / "policies" / "aircraft.pt", net, plain.metadata)
+    cfg = eval_config_from_dict({"runs": [str(run)], "baselines": [], "mirror": True})
+    (c,), _, _ = collect_controllers(cfg, torch.device("cpu"))
+    assert "mirror" not in c.name
+    assert c.factory(1, cfg.env, cfg.aircraft, torch.device("cpu")).net.mean.base is not None
+    with pytest.raises(ValueError, match="mirror must be true or false"):
+        eval_config_from_dict({"runs": [str(run)], "mirror": "yes"})
