@@ -15,6 +15,7 @@ defaults:
 train:
   n_iter: 200
   flight_computer: recommended   # recorded: evaluate.py and the export warn when it is not flown
+  mirror_policy: true             # deliver the mirror-averaged policy (docs/learning.md, section 5)
 env:
   action_half_range: [0.47, 0.55, 0.55, 60.0]
   auto_trim: true

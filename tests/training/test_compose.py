@@ -118,6 +118,14 @@ def test_stage_3_records_its_flight_computer(compose_conf):
         run_config(compose_conf, "experiment=robust_trim", "train.flight_computer=recomended")
 
 
+def test_stage_3_delivers_the_mirror_averaged_policy(compose_conf):
+    """The robust recipe's stage 3 (so the default of train.py) delivers its aircraft policy
+    mirror-averaged; stages 1 and 2 and recipe=single do not."""
+    assert run_config(compose_conf, "experiment=robust_trim").train.mirror_policy is True
+    assert run_config(compose_conf, "experiment=robust").train.mirror_policy is False
+    assert run_config(compose_conf, "recipe=single").train.mirror_policy is False
+
+
 def test_a_misspelt_recipe_fails(compose_conf):
     with pytest.raises(Exception, match="recipe"):
         compose_conf("config", "recipe=singel")
@@ -160,7 +168,7 @@ QUICK_KEYS = {"train.mode", "env.uncertainty", "train.n_iter", "train.n_envs",
      | {"env.action_half_range", "env.stochastic_dwell", "env.dwell_time",
         "train.adversary_share", "env.reward.k1_airspeed", "env.reward.k_path",
         "env.auto_trim", "env.auto_trim_channels", "env.auto_trim_limit", "env.bank_limiter",
-        "train.flight_computer"}),
+        "train.flight_computer", "train.mirror_policy"}),
     (["experiment=smoke"], {"train.n_iter", "train.n_envs", "train.compile_env",
                             "train.compile_update", "train.compile_policy", "train.eval_trials",
                             "ppo.n_steps", "ppo.n_epochs"}),
@@ -194,8 +202,10 @@ def test_experiment_paper_values(compose_conf):
                                                         "train.select_best"}),
     # stage 3: likewise, from stage 2's iterate 500 (and it printed its progress); the preset
     # also records the flight computer its policies are flown with (train.flight_computer)
+    # and delivers the mirror-averaged policy (train.mirror_policy; training is unchanged)
     ("robust_trim", "trimbank_he47_s4", {"seed", "train.init_from", "train.select_best",
-                                         "logging.progress", "train.flight_computer"}),
+                                         "logging.progress", "train.flight_computer",
+                                         "train.mirror_policy"}),
 ])
 @pytest.mark.slow
 def test_robust_presets_are_the_shipped_recipe(compose_conf, preset, run, differ):
@@ -253,8 +263,10 @@ def test_t2_check_stages_are_the_shipped_budget_runs(compose_conf, stages, prefi
                                  .read_text())
         cfg = run_config(compose_conf, *stage.overrides)
         differ = changed(cfg, run_config_from_dict(shipped))
-        # stage 3 now records the flight computer it is flown with (not read in training)
-        assert differ <= {"train.init_from", "train.flight_computer"}, (name, differ)
+        # stage 3 now records the flight computer it is flown with and delivers the
+        # mirror-averaged policy (neither is read in training)
+        assert differ <= {"train.init_from", "train.flight_computer", "train.mirror_policy"}, \
+            (name, differ)
         modes.append((cfg.train.mode, cfg.train.n_iter))
     assert modes == [("stochastic", stages[0]), ("rarl", stages[1]), ("rarl", stages[2])]
     assert sum(n for _, n in modes) == t2.BUDGET
