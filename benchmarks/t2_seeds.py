@@ -9,12 +9,15 @@ means over disjoint groups of ``--group`` seeds in seed order (4 by default), ea
 bars: the paper's own protocol, whose 4.21 m and 6.46 m are the means of four policies of one
 configuration (its Table IV: MaxPE 6.66, 6.62, 5.78 and 6.76 m). ``--figure PATH`` draws the
 four figures per seed beside their bars (matplotlib). By default it reads the shipped
-evaluations of the robust recipe's seeds 0-27 (docs/learning.md, section 5).
+evaluations of the robust recipe's policies as ``python train.py`` delivers them
+(mirror-averaged; ``--plain``: the trained nets themselves, seeds 0-27; docs/learning.md,
+section 5).
 
 Usage:
     python benchmarks/t2_seeds.py [--figure t2_seeds.png] [--json]
     python benchmarks/t2_seeds.py outputs/t2_s*/evaluation          # your own t2_check runs
     python benchmarks/t2_seeds.py --group 5                         # groups of five seeds
+    python benchmarks/t2_seeds.py --plain                           # before the mirror
 """
 
 from __future__ import annotations
@@ -29,13 +32,23 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "benchmarks"))
 from t2_check import TARGETS  # noqa: E402  (the bars: one home)
 
-#: The shipped T2 evaluations of the robust recipe, seeds 0-27 (1000 test trials per
-#: condition, base seed 1,000,000, flight_computer=recommended); seeds 20-27 trained by
-#: ``python train.py seed=S``, the default, through t2_check.py (thirty-first session).
-SHIPPED = ([f"results/evaluations/eval_attitude_lead/test_lead05_s{s}" for s in range(10)]
-           + [f"results/evaluations/eval_attitude_lead/t2_check_s{s}" for s in range(10, 14)]
-           + [f"results/evaluations/eval_staged/t2_check_s{s}" for s in range(14, 20)]
-           + [f"results/evaluations/eval_default/t2_check_s{s}" for s in range(20, 28)])
+#: Seeds trained by the default recipe after it began to deliver the mirror-averaged policy.
+FRESH_MIRROR = ()
+
+#: The shipped T2 evaluations of the robust recipe's policies as their trained nets (1000 test
+#: trials per condition, base seed 1,000,000, flight_computer=recommended), seeds 0-27; seeds
+#: 20-27 trained by ``python train.py seed=S`` through t2_check.py (thirty-first session).
+#: ``--plain`` reads these.
+SHIPPED_PLAIN = ([f"results/evaluations/eval_attitude_lead/test_lead05_s{s}" for s in range(10)]
+                 + [f"results/evaluations/eval_attitude_lead/t2_check_s{s}" for s in range(10, 14)]
+                 + [f"results/evaluations/eval_staged/t2_check_s{s}" for s in range(14, 20)]
+                 + [f"results/evaluations/eval_default/t2_check_s{s}" for s in range(20, 28)])
+#: The same policies as the default recipe delivers them since the thirty-second session,
+#: mirror-averaged (one ``evaluate.py mirror=true`` call, the same trials), and the fresh
+#: seeds trained after that choice by ``python train.py seed=S`` through t2_check.py: the
+#: default.
+SHIPPED = (["results/evaluations/eval_mirror/test_s0-27"]
+           + [f"results/evaluations/eval_default/t2_check_s{s}" for s in FRESH_MIRROR])
 LABELS = {("adversarial", "mpe_mean"): "adv. MPE", ("adversarial", "maxpe_mean"): "adv. MaxPE",
           ("adversarial", "failure_rate"): "adv. failures",
           ("stochastic", "mpe_mean"): "stoch. MPE"}
@@ -169,10 +182,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--group", type=int, default=4,
                     help="seeds per group for the group means (the paper's Table IV: 4)")
     ap.add_argument("--json", action="store_true", help="print one JSON line")
+    ap.add_argument("--plain", action="store_true",
+                    help="the shipped seeds 0-27 as their trained nets, not mirror-averaged")
     args = ap.parse_args(argv)
     if args.group < 1:
         ap.error(f"--group must be at least 1, got {args.group}")
-    dirs = args.evals or [REPO / d for d in SHIPPED]
+    if args.plain and args.evals:
+        ap.error("--plain picks the shipped evaluations: give no directories with it")
+    dirs = args.evals or [REPO / d for d in (SHIPPED_PLAIN if args.plain else SHIPPED)]
     rows = sorted((r for d in dirs for r in load(d)), key=lambda r: r["seed"])
     seeds = [r["seed"] for r in rows]
     if len(set(seeds)) != len(seeds):

@@ -69,11 +69,16 @@ def test_several_policies_in_one_evaluation(tmp_path) -> None:
 
 
 def test_shipped_seeds() -> None:
-    """The default list reads the 28 shipped budget policies, each on T2's test trials."""
+    """The default list reads the shipped budget policies mirror-averaged (seeds 0-27 and the
+    fresh seeds), --plain the 28 trained nets, each on T2's test trials."""
     mod = _module()
-    rows = [r for d in mod.SHIPPED for r in mod.load(REPO / d)]
-    assert sorted(r["seed"] for r in rows) == list(range(28))
-    assert {(r["trials"], r["base_seed"]) for r in rows} == {(1000, 1000000)}
+    for dirs, seeds in ((mod.SHIPPED, list(range(28)) + list(mod.FRESH_MIRROR)),
+                        (mod.SHIPPED_PLAIN, list(range(28)))):
+        rows = [r for d in dirs for r in mod.load(REPO / d)]
+        assert sorted(r["seed"] for r in rows) == seeds
+        assert {(r["trials"], r["base_seed"]) for r in rows} == {(1000, 1000000)}
+    record = json.loads((REPO / mod.SHIPPED[0] / "evaluation.json").read_text())
+    assert record["config"]["mirror"] is True
 
 
 def test_group_means_and_subset_share(tmp_path) -> None:
