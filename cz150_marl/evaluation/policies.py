@@ -32,7 +32,13 @@ from cz150_marl.envs.config import EnvConfig
 from cz150_marl.runs import iterations_before, load_run_config, resolve_checkpoint, stage_names
 from cz150_marl.training.checkpoint import load_file
 from cz150_marl.training.config import RunConfig
-from cz150_marl.training.models import DeterministicPolicy, load_policy, make_actor, policy_net
+from cz150_marl.training.models import (
+    DeterministicPolicy,
+    MirrorPolicyNet,
+    load_policy,
+    make_actor,
+    policy_net,
+)
 
 __all__ = ["Controller", "ZeroPolicy", "METHOD_LABELS", "is_run_dir", "discover_runs",
            "load_run_config", "resolve_checkpoint", "load_group_policy", "controller_from_run",
@@ -193,8 +199,9 @@ def controller_from_run(run_dir: str | Path, checkpoint: str | int = "final",
         # python -m cz150_marl.training.ensemble: its config is the first member's, so the
         # label says it is an ensemble (and per-method tables keep it apart from the members)
         method = f"{method} ensemble of {len(members)}"
+    tag = " + mirror" if isinstance(pol.net, MirrorPolicyNet) else ""  # train.mirror_policy
     return Controller(
-        name=f"{method}-{n_iter}-s{cfg.seed}", method=method, kind="rl", n_iter=n_iter,
+        name=f"{method}-{n_iter}-s{cfg.seed}{tag}", method=method + tag, kind="rl", n_iter=n_iter,
         seed=cfg.seed, run_dir=str(run_dir), checkpoint=str(path), train_mode=cfg.train.mode,
         factory=lambda num_envs, config, aircraft, dev, _p=pol: _p.to(dev),
         info={"nominal_n_iter": before + cfg.train.n_iter, "env": cfg.env,

@@ -299,7 +299,8 @@ def test_a_run_meant_for_a_flight_computer_warns_when_flown_without_it(tmp_path,
 def test_mirror_flies_a_runs_policy_mirror_averaged_once(tmp_path, smoke_run):
     """evaluate.py mirror=true: a plain run's policy is wrapped (labelled "+ mirror", the
     mean of its action and the mirror of its mirrored answer); a run whose policy file is
-    mirror-averaged already (train.mirror_policy) is flown as it is, not mirrored twice."""
+    mirror-averaged already (train.mirror_policy) is labelled so and flown as it is, not
+    mirrored twice."""
     import shutil
 
     from cz150_marl.aircraft import AircraftParams
@@ -323,7 +324,7 @@ def test_mirror_flies_a_runs_policy_mirror_averaged_once(tmp_path, smoke_run):
     save_policy(run / "policies" / "aircraft.pt", net, plain.metadata)
     cfg = eval_config_from_dict({"runs": [str(run)], "baselines": [], "mirror": True})
     (c,), _, _ = collect_controllers(cfg, torch.device("cpu"))
-    assert "mirror" not in c.name
+    assert c.name == "Adversarial-2-s0 + mirror" and c.method == "Adversarial + mirror"
     assert c.factory(1, cfg.env, cfg.aircraft, torch.device("cpu")).net.mean.base is not None
     with pytest.raises(ValueError, match="mirror must be true or false"):
         eval_config_from_dict({"runs": [str(run)], "mirror": "yes"})
