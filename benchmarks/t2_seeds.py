@@ -33,7 +33,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 from t2_check import TARGETS  # noqa: E402  (the bars: one home)
 
 #: Seeds trained by the default recipe after it began to deliver the mirror-averaged policy.
-FRESH_MIRROR = ()
+FRESH_MIRROR = tuple(range(28, 36))
 
 #: The shipped T2 evaluations of the robust recipe's policies as their trained nets (1000 test
 #: trials per condition, base seed 1,000,000, flight_computer=recommended), seeds 0-27; seeds
