@@ -24,8 +24,14 @@ import argparse
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
-from cz150_marl.training.models import EnsemblePolicyNet, GaussianPolicyNet, save_policy
+from cz150_marl.training.models import (
+    EnsemblePolicyNet,
+    GaussianPolicyNet,
+    MirrorPolicyNet,
+    save_policy,
+)
 
 __all__ = ["build_ensemble", "parse_member"]
 
@@ -46,9 +52,13 @@ def build_ensemble(out: str | Path, members: list[str]) -> Path:
         members: ``RUN[@CHECKPOINT]`` specs, at least two.
 
     Raises:
-        ValueError: fewer than two members, a member without an aircraft policy, or members
+        ValueError: fewer than two members, a member without an aircraft policy, members
             whose aircraft interfaces (:data:`~cz150_marl.envs.config.INTERFACE_FIELDS`,
-            ``ppo.hidden``) differ.
+            ``ppo.hidden``) differ, or members of which some are mirror-averaged
+            (``train.mirror_policy``) and some not.
+
+    Mirror-averaged members make a mirror-averaged ensemble: the mirror average is linear in
+    the policy's action, so the mean of the members' averages is the average of their mean.
     """
     from cz150_marl.evaluation.policies import load_group_policy, load_run_config
     from cz150_marl.runs import delivering_dir
@@ -59,6 +69,7 @@ def build_ensemble(out: str | Path, members: list[str]) -> Path:
     if (out / "config.yaml").exists():
         raise ValueError(f"{out} already holds a run (config.yaml); choose a new directory")
     nets: list[GaussianPolicyNet] = []
+    mirrors: list[MirrorPolicyNet | None] = []
     record, first = [], None
     for spec in members:
         run, ckpt = parse_member(spec)
@@ -76,17 +87,29 @@ def build_ensemble(out: str | Path, members: list[str]) -> Path:
                                  f"({', '.join(diff)}): they cannot be ensembled")
         pol, it, path = load_group_policy(run, ckpt, "aircraft", cfg=cfg)
         net = pol.net
+        mirrors.append(net if isinstance(net, MirrorPolicyNet) else None)
+        if mirrors[-1] is not None:
+            net = net.base
         nets += list(net.members) if isinstance(net, EnsemblePolicyNet) else [net]
         record.append({"run_dir": str(run), "checkpoint": ckpt, "file": str(path),
                        "iteration": it})
     assert first is not None
+    if any(m is None for m in mirrors) and any(m is not None for m in mirrors):
+        mixed = [r["run_dir"] for r, m in zip(record, mirrors, strict=True) if m is not None]
+        raise ValueError(f"{', '.join(mixed)}: mirror-averaged (train.mirror_policy) and the "
+                         "other members not: give their trained nets (RUN@last or "
+                         "RUN@iter_XXXX) or only mirror-averaged members")
+    ensemble: Any = EnsemblePolicyNet(nets)
+    if mirrors[0] is not None:
+        m = mirrors[0].mean
+        ensemble = MirrorPolicyNet(ensemble, m.obs_sign, m.obs_offset, m.act_sign)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copy(delivering_dir(first[0]) / "config.yaml", out / "config.yaml")
     meta = {"config": first[1].to_dict(), "group": "aircraft",
             "iteration": max(r["iteration"] for r in record),
             "member_iterations": [r["iteration"] for r in record],
             "members": [r["run_dir"] for r in record]}
-    save_policy(out / "policies" / "aircraft.pt", EnsemblePolicyNet(nets), meta)
+    save_policy(out / "policies" / "aircraft.pt", ensemble, meta)
     (out / "ensemble.json").write_text(json.dumps({"members": record}, indent=2) + "\n")
     return out
 

@@ -72,3 +72,32 @@ def test_a_staged_member_brings_its_last_stages_config(runs: list[Path], tmp_pat
     obs = torch.randn(3, pol.net.obs_dim)
     second = load_group_policy(runs[1], "final", "aircraft")[0]
     torch.testing.assert_close(pol.net.members[0](obs), second.net(obs))
+
+
+def test_mirror_averaged_members_make_a_mirror_averaged_ensemble(runs: list[Path],
+                                                                 tmp_path) -> None:
+    """Members delivered mirror-averaged (train.mirror_policy) are ensembled as their trained
+    nets inside one mirror (the same mean action: the average is linear); mixing them with
+    plain members is refused."""
+    import shutil
+
+    from cz150_marl.evaluation.policies import load_run_config
+    from cz150_marl.training.models import MirrorPolicyNet, save_policy
+
+    mirrored = []
+    for r in runs:
+        m = tmp_path / f"mirror_{r.name}"
+        shutil.copytree(r, m)
+        pol = load_group_policy(r, "final", "aircraft")[0]
+        cfg = load_run_config(r)
+        save_policy(m / "policies" / "aircraft.pt",
+                    MirrorPolicyNet.for_env(pol.net, cfg.env, cfg.aircraft), pol.metadata)
+        mirrored.append(m)
+    out = build_ensemble(tmp_path / "ens", [str(m) for m in mirrored])
+    pol = load_group_policy(out, "final", "aircraft")[0]
+    assert isinstance(pol.net, MirrorPolicyNet) and len(pol.net.members) == 2
+    members = [load_group_policy(m, "final", "aircraft")[0] for m in mirrored]
+    obs = 1.4 * torch.rand(5, pol.net.obs_dim) - 0.7
+    torch.testing.assert_close(pol(obs), (members[0](obs) + members[1](obs)) / 2)
+    with pytest.raises(ValueError, match="mirror-averaged"):
+        build_ensemble(tmp_path / "mixed", [str(mirrored[0]), str(runs[1])])
