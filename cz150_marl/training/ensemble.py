@@ -24,14 +24,10 @@ import argparse
 import json
 import shutil
 from pathlib import Path
-from typing import Any
 
-from cz150_marl.training.models import (
-    EnsemblePolicyNet,
-    GaussianPolicyNet,
-    MirrorPolicyNet,
-    save_policy,
-)
+import torch
+
+from cz150_marl.training.models import MirrorPolicyNet, ensemble_of, save_policy
 
 __all__ = ["build_ensemble", "parse_member"]
 
@@ -68,8 +64,7 @@ def build_ensemble(out: str | Path, members: list[str]) -> Path:
         raise ValueError(f"an ensemble needs at least two members, got {len(members)}")
     if (out / "config.yaml").exists():
         raise ValueError(f"{out} already holds a run (config.yaml); choose a new directory")
-    nets: list[GaussianPolicyNet] = []
-    mirrors: list[MirrorPolicyNet | None] = []
+    nets: list[torch.nn.Module] = []
     record, first = [], None
     for spec in members:
         run, ckpt = parse_member(spec)
@@ -86,23 +81,16 @@ def build_ensemble(out: str | Path, members: list[str]) -> Path:
                 raise ValueError(f"{run} and {first[0]} differ in their aircraft interface "
                                  f"({', '.join(diff)}): they cannot be ensembled")
         pol, it, path = load_group_policy(run, ckpt, "aircraft", cfg=cfg)
-        net = pol.net
-        mirrors.append(net if isinstance(net, MirrorPolicyNet) else None)
-        if mirrors[-1] is not None:
-            net = net.base
-        nets += list(net.members) if isinstance(net, EnsemblePolicyNet) else [net]
+        nets.append(pol.net)
         record.append({"run_dir": str(run), "checkpoint": ckpt, "file": str(path),
                        "iteration": it})
     assert first is not None
-    if any(m is None for m in mirrors) and any(m is not None for m in mirrors):
-        mixed = [r["run_dir"] for r, m in zip(record, mirrors, strict=True) if m is not None]
-        raise ValueError(f"{', '.join(mixed)}: mirror-averaged (train.mirror_policy) and the "
-                         "other members not: give their trained nets (RUN@last or "
-                         "RUN@iter_XXXX) or only mirror-averaged members")
-    ensemble: Any = EnsemblePolicyNet(nets)
-    if mirrors[0] is not None:
-        m = mirrors[0].mean
-        ensemble = MirrorPolicyNet(ensemble, m.obs_sign, m.obs_offset, m.act_sign)
+    try:
+        ensemble = ensemble_of(nets)
+    except ValueError as exc:
+        mirrored = [r["run_dir"] for r, n in zip(record, nets, strict=True)
+                    if isinstance(n, MirrorPolicyNet)]
+        raise ValueError(f"{', '.join(mirrored)}: {exc}") from exc
     out.mkdir(parents=True, exist_ok=True)
     shutil.copy(delivering_dir(first[0]) / "config.yaml", out / "config.yaml")
     meta = {"config": first[1].to_dict(), "group": "aircraft",

@@ -25,8 +25,8 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
-__all__ = ["mlp", "GaussianPolicyNet", "EnsemblePolicyNet", "MirrorPolicyNet", "make_actor",
-           "make_critic",
+__all__ = ["mlp", "GaussianPolicyNet", "EnsemblePolicyNet", "MirrorPolicyNet", "ensemble_of",
+           "make_actor", "make_critic",
            "DeterministicPolicy", "save_policy", "load_policy", "policy_net_from_blob",
            "smoothness_penalty"]
 
@@ -184,6 +184,31 @@ class MirrorPolicyNet(nn.Module):
         loc = self.mean(obs)
         _, std = self.base(obs)
         return loc, std
+
+
+def ensemble_of(nets: list[nn.Module]) -> EnsemblePolicyNet | MirrorPolicyNet:
+    """One policy net flying the mean action of ``nets`` (plain nets, ensembles, whose members
+    it takes over, or mirror-averaged nets): with mirror-averaged nets one mirror around the
+    ensemble of their trained nets, which is exactly the mean of their averages (the average
+    is linear in the action).
+
+    Raises:
+        ValueError: some nets are mirror-averaged and some not.
+    """
+    mirrored = [n for n in nets if isinstance(n, MirrorPolicyNet)]
+    if mirrored and len(mirrored) != len(nets):
+        raise ValueError("mirror-averaged (train.mirror_policy) and plain nets cannot be one "
+                         "ensemble: give the mirror-averaged members' trained nets "
+                         "(RUN@last or RUN@iter_XXXX) or only mirror-averaged members")
+    members: list[GaussianPolicyNet] = []
+    for n in nets:
+        base = n.base if isinstance(n, MirrorPolicyNet) else n
+        members += list(base.members) if isinstance(base, EnsemblePolicyNet) else [base]
+    ensemble = EnsemblePolicyNet(members)
+    if not mirrored:
+        return ensemble
+    m = mirrored[0].mean
+    return MirrorPolicyNet(ensemble, m.obs_sign, m.obs_offset, m.act_sign)
 
 
 def make_actor(group: str, obs_dim: int, act_dim: int, hidden: tuple[int, ...] = (64, 64),

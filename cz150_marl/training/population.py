@@ -47,12 +47,7 @@ from typing import Any
 from cz150_marl.runs import finished_run, train_seconds
 from cz150_marl.training.checkpoint import atomic_save, load_file
 from cz150_marl.training.config import run_config_from_dict
-from cz150_marl.training.models import (
-    EnsemblePolicyNet,
-    MirrorPolicyNet,
-    policy_net_from_blob,
-    save_policy,
-)
+from cz150_marl.training.models import ensemble_of, policy_net_from_blob, save_policy
 
 __all__ = ["MEMBER_SEED_STRIDE", "member_configs", "train_population"]
 
@@ -180,14 +175,8 @@ def _save_ensemble(members: list[Path], out: Path) -> None:
     for path in sorted((members[0] / "policies").glob("*.pt")):
         blobs = [load_file(m / "policies" / path.name) for m in members]
         nets = [policy_net_from_blob(b) for b in blobs]
-        mirrored = [n for n in nets if isinstance(n, MirrorPolicyNet)]
-        nets = [n.base if isinstance(n, MirrorPolicyNet) else n for n in nets]
         meta = dict(blobs[0].get("metadata") or {})  # config: the members share env, aircraft
         its = [int((b.get("metadata") or {}).get("iteration", 0)) for b in blobs]
         meta.update(iteration=max(its), member_iterations=its,
                     members=[str(m.relative_to(out.parent)) for m in members])
-        ensemble: Any = EnsemblePolicyNet(nets)
-        if mirrored:  # train.mirror_policy: the members' mean, mirror-averaged
-            m = mirrored[0].mean
-            ensemble = MirrorPolicyNet(ensemble, m.obs_sign, m.obs_offset, m.act_sign)
-        save_policy(out / path.name, ensemble, meta)
+        save_policy(out / path.name, ensemble_of(nets), meta)  # one mirror if mirror_policy
