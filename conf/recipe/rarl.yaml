@@ -7,7 +7,9 @@
 # iterate) and experiment=robust_trim (RARL with the integrating trim and the limiters, from
 # stage 2's last iterate) with the stage-3 trim and reward of the best shipped stage-3 runs.
 # At 500 iterations this is what benchmarks/t2_check.py trains (50 + 350 + 100). Every other
-# command-line override reaches every stage. Fly it with evaluate.py flight_computer=recommended.
+# command-line override reaches every stage. Stage 3 delivers the aircraft's policy
+# mirror-averaged (train.mirror_policy, set by experiment=robust_trim; docs/training.md).
+# Fly it with evaluate.py flight_computer=recommended.
 # recipe=single trains one RARL run of the config's own settings instead.
 train:
   n_iter: 500
